@@ -1,0 +1,38 @@
+"""ament_python package layout, as `ros2 pkg create --build-type ament_python` makes it.
+
+The repository root is the ROS package `chute_mapper`; it ships two Python packages: `chute_mapper`
+(learning, mapping, CLI, mapper node) and `sim_node` (the floor simulator and its node).
+"""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "chute_mapper"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(include=["chute_mapper", "chute_mapper.*", "sim_node", "sim_node.*"]),
+    package_data={
+        "sim_node": ["scenarios/*.yaml"],
+        "chute_mapper": ["models/*/*"],
+    },
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/scenarios", glob("sim_node/scenarios/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    python_requires=">=3.11",
+    zip_safe=True,
+    maintainer="chute_mapper developers",
+    maintainer_email="chute-mapper@example.com",
+    description="DRMARL chute mapping for robotic sortation floors, as ROS 2 nodes",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "chute-mapper = chute_mapper.cli:main",
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""sim_node: the sort-floor simulator (floor dynamics, induction groups, synthetic history, ROS node)."""
