@@ -1,0 +1,62 @@
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from chute_mapper.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_simulate_prints_per_day_and_mean(capsys):
+    assert main(["simulate", "--scenario", "simplified", "--policy", "reactive", "--group", "2", "--days", "2", "--seed", "3"]) == 0
+    out = capsys.readouterr().out
+    assert "group 2 (mu=-3)" in out
+    lines = out.splitlines()
+    assert any(line.strip().startswith("0 ") for line in lines)
+    assert any(line.strip().startswith("mean") for line in lines)
+
+
+def test_simulate_json_matches_in_process_run(capsys, simplified):
+    from chute_mapper.baselines import ReactivePolicy
+    from chute_mapper.runner import simulate
+
+    assert main(["simulate", "--scenario", "simplified", "--policy", "reactive", "--group", "5", "--days", "2", "--seed", "9", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    ref = simulate(simplified.floor(), ReactivePolicy(simplified.config.floor), 4, 2, 9)
+    assert out["group"] == 5 and out["policy"] == "reactive"
+    assert out["days"] == [d.to_dict() for d in ref.days]
+    assert out["mean"]["recirculation_rate"] == pytest.approx(ref.mean()["recirculation_rate"])
+
+
+def test_static_with_a_year_forecast(capsys):
+    assert main(["simulate", "--scenario", "large_scale", "--policy", "static", "--forecast", "year4", "--group", "1", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["forecast"] == "year4"
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--group", "10"], ["group 10", "1..9"]),
+        (["--scenario", "nowhere.yaml"], ["nowhere.yaml"]),
+        (["--policy", "static", "--forecast", "year7"], ["year7"]),
+    ],
+)
+def test_bad_input_is_one_line_not_a_traceback(capsys, args, words):
+    assert main(["simulate", *args]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.startswith("chute-mapper: error:")
+    for w in words:
+        assert w in err
+
+
+def test_console_script_is_installed():
+    exe = Path(sys.executable).parent / "chute-mapper"
+    assert exe.exists(), "run `make venv` (pip install -e .) first"
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    r = subprocess.run([str(exe), "simulate", "--days", "1", "--json"], capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["scenario"] == "simplified"
