@@ -203,12 +203,13 @@ def advance(dyn: FloorDynamics, st: FloorState, actions: np.ndarray, arrivals: n
         raise ValueError(f"the day is over (step {t} of {cfg.n_steps}); reset the floor")
     chutes = st.chutes + actions
     waiting = st.induct + arrivals + st.recirc_buffer
+    laden = waiting
     if cfg.induct_capacity is not None:
         total = waiting.sum(axis=1, keepdims=True)
-        scaled = (waiting * cfg.induct_capacity) // np.maximum(total, 1)
-        laden = np.where(total > cfg.induct_capacity, scaled, waiting)
-    else:
-        laden = waiting
+        over = total > cfg.induct_capacity
+        if over.any():
+            scaled = (waiting * cfg.induct_capacity) // np.maximum(total, 1)
+            laden = np.where(over, scaled, waiting)
     induct = waiting - laden
     room = chutes * cfg.chute_capacity
     if cfg.vehicle_capacity is not None:
@@ -391,6 +392,8 @@ class Floor:
         self.cfg = cfg
         self.groups = groups
         self.dyn = FloorDynamics.build(cfg)
+        self._all_groups = np.arange(len(groups), dtype=INT)
+        self._all_groups.setflags(write=False)
         self.state: FloorState | None = None
         self.noise: DayNoise | None = None
         self.seed: object = None
@@ -448,11 +451,17 @@ class Floor:
         st = self._require()
         self._check_running(st)
         a = validate_actions(actions, self.budget(), st.step, self.cfg)
-        g = np.arange(len(self.groups), dtype=INT) if groups is None else np.asarray(groups, dtype=INT)
-        for gi in g:
-            self._check_group(int(gi))
-        x = draw_arrivals(self.noise, self.groups.edges[g, st.step])
-        new, out = advance(self.dyn, replace(st, groups=g), a[None], x)
+        if groups is None:
+            g = self._all_groups
+        else:
+            g = np.asarray(groups, dtype=INT).reshape(-1)
+            if g.size == 0 or g.min() < 0 or g.max() >= len(self.groups):
+                raise ValueError(f"groups {groups!r} must be a non-empty list of 0..{len(self.groups) - 1}")
+        if groups is None:
+            x = self.groups.all_group_arrivals(self.noise, st.step)
+        else:
+            x = draw_arrivals(self.noise, self.groups.edges[g, st.step])
+        new, out = advance(self.dyn, replace(st, groups=g), np.broadcast_to(a, x.shape), x)
         return BatchedStep(groups=g, state=new, outcome=out)
 
     def commit(self, batched: BatchedStep, index: int) -> None:

@@ -159,6 +159,22 @@ class GroupSet:
         self.labels = list(labels) if labels is not None else [d.name for d in distributions]
         self.edges = np.stack([d.edges() for d in distributions])  # (G, T, D+1)
         self.edges.setflags(write=False)
+        # every group's edges of step t as one sorted key vector (and the way back): a search with sorted
+        # keys walks the day's noise in order, which is what makes the all-groups step cheap
+        G, T, E = self.edges.shape
+        flat = self.edges.transpose(1, 0, 2).reshape(T, G * E)
+        self._order = np.argsort(flat, axis=1, kind="stable")
+        self._sorted_keys = np.take_along_axis(flat, self._order, axis=1)
+        self._unsort = np.argsort(self._order, axis=1, kind="stable")
+
+    def all_group_arrivals(self, noise: "DayNoise", step: int) -> np.ndarray:
+        """(G, D) packages of every group in ``step``, equal to ``arrivals(noise, edges[:, step])``."""
+        keys = self._sorted_keys[step]
+        u = noise.uniforms
+        lo = int(np.searchsorted(u, keys[0]))
+        hi = int(np.searchsorted(u, keys[-1], side="right"))
+        idx = np.searchsorted(u[lo:hi], keys)[self._unsort[step]]
+        return np.diff(idx.reshape(self.edges.shape[0], self.edges.shape[2]), axis=1)
 
     def __len__(self) -> int:
         return len(self.distributions)

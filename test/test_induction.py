@@ -133,3 +133,12 @@ def test_mixture_must_be_on_the_simplex():
         gs.mixture([0.5, 0.5, 0.5])
     with pytest.raises(ValueError, match="non-negative"):
         gs.mixture([1.5, -0.5, 0.0])
+
+
+@pytest.mark.parametrize("mode", ["per_day", "per_step"])
+def test_all_group_arrivals_equal_the_generic_search(mode):
+    rng = np.random.default_rng(8)
+    gs = GroupSet([_random_dist(rng, 6, 7, mode, 1500) for _ in range(4)])
+    noise = DayNoise.draw(np.random.default_rng(3), mode, 1500, 6)
+    for t in range(6):
+        np.testing.assert_array_equal(gs.all_group_arrivals(noise, t), arrivals(noise, gs.edges[:, t]))
