@@ -1,0 +1,69 @@
+"""Joint-action solvers: DP vs OR-Tools (SCIP) on the large-scale shape, and the batched DP.
+
+Run: .venv/bin/python bench/allocation.py
+Goals (issue 3): the DP at least 20x faster than OR-Tools; the batched DP at least 100x (per instance).
+Three kinds of Q' values: random normal (no structure to exploit: the worst case), concave in the number
+of chutes (diminishing returns), and "chute-cost" rows whose gains fall below zero after 0-3 chutes (what
+trained Q' values look like: most destinations want few new chutes), which the DPs exploit.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import time
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+import numpy as np  # noqa: E402
+
+from chute_mapper.allocation import allocate, allocate_batch, best_values, objective  # noqa: E402
+
+N, A1 = 120, 11
+
+
+def timed(fn, repeats):
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return 1e3 * statistics.median(out)
+
+
+def instances(rng, kind, n):
+    if kind == "random":
+        return rng.normal(size=(n, N, A1)) * 10
+    g = -np.sort(-np.abs(rng.normal(size=(n, N, A1 - 1))), axis=2)
+    if kind == "chute-cost":
+        g = g - np.take_along_axis(g, rng.integers(0, 4, (n, N, 1)), axis=2)  # gains < 0 after 0-3 chutes
+    return np.concatenate([np.zeros((n, N, 1)), g], axis=2).cumsum(axis=2)
+
+
+def main() -> None:
+    rng = np.random.default_rng(0)
+    print(f"joint action for {N} agents x {A1} actions (median ms)")
+    print(f"{'Q values':>9s} {'budget':>6s} {'dp':>9s} {'ortools':>9s} {'ratio':>8s}  objective gap")
+    for kind in ("random", "concave", "chute-cost"):
+        for budget in (10, 30, 187):
+            qs = instances(rng, kind, 5)
+            dp = statistics.median(timed(lambda q=q: allocate(q, budget, "dp"), 20) for q in qs)
+            ort = statistics.median(timed(lambda q=q: allocate(q, budget, "ortools"), 1) for q in qs)
+            gap = max(abs(objective(q, allocate(q, budget)) - objective(q, allocate(q, budget, "ortools"))) for q in qs)
+            print(f"{kind:>9s} {budget:>6d} {dp:>9.3f} {ort:>9.1f} {ort / dp:>7.0f}x  {gap:.1e}")
+    B = 64
+    for kind in ("random", "chute-cost"):
+        q = instances(rng, kind, B)
+        budgets = rng.integers(0, 188, B)
+        one_ort = statistics.median(timed(lambda i=i: allocate(q[i], int(budgets[i]), "ortools"), 1) for i in range(8))
+        batch_actions = timed(lambda: allocate_batch(q, budgets), 5) / B
+        batch_values64 = timed(lambda: best_values(q, budgets), 5) / B
+        batch_values32 = timed(lambda: best_values(q, budgets, dtype=np.float32), 5) / B
+        print(f"batched DP, {B} instances, {kind} Q, budgets 0..187 (ms per instance; OR-Tools {one_ort:.1f} ms per instance)")
+        print(f"  actions + values, float64 : {batch_actions:8.3f}   ({one_ort / batch_actions:5.0f}x OR-Tools)")
+        print(f"  values only, float64      : {batch_values64:8.3f}   ({one_ort / batch_values64:5.0f}x OR-Tools)")
+        print(f"  values only, float32      : {batch_values32:8.3f}   ({one_ort / batch_values32:5.0f}x OR-Tools; training targets)")
+
+
+if __name__ == "__main__":
+    main()
