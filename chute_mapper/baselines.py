@@ -64,6 +64,26 @@ class StaticPolicy(Policy):
         return take_top_units(marginal, obs.budget)
 
 
+class ForecastStaticPolicy(Policy):
+    """A static plan remade each day from a forecast spec (``group`` needs the day's group: an oracle)."""
+
+    def __init__(self, cfg: FloorConfig, groups, years: list[int], spec: str):
+        self.cfg, self.groups, self.years, self.spec = cfg, groups, years, spec
+        self.name = f"static ({spec})"
+        self.plan: StaticPolicy | None = None
+        if spec != "group":
+            self.plan = StaticPolicy(cfg, forecast_distribution(groups, years, spec, 0))
+
+    def reset(self, seed, group=None) -> None:
+        if self.spec == "group":
+            if group is None:
+                raise ValueError("the static plan tuned to the day's group needs the group")
+            self.plan = StaticPolicy(self.cfg, forecast_distribution(self.groups, self.years, "group", group))
+
+    def act(self, obs: FloorObservation) -> np.ndarray:
+        return self.plan.act(obs)
+
+
 class ReactivePolicy(Policy):
     name = "reactive"
 
@@ -89,7 +109,7 @@ class RandomPolicy(Policy):
         self.cfg = cfg
         self.rng = np.random.default_rng(seed)
 
-    def reset(self, seed) -> None:
+    def reset(self, seed, group=None) -> None:
         self.rng = np.random.default_rng(seed)
 
     def act(self, obs: FloorObservation) -> np.ndarray:

@@ -16,8 +16,12 @@ from sim_node.floor import FloorObservation
 class Policy(abc.ABC):
     name: str = "policy"
 
-    def reset(self, seed) -> None:
-        """Called at the start of each day; ``seed`` seeds any randomness the policy has."""
+    def reset(self, seed, group: int | None = None) -> None:
+        """Called at the start of each day; ``seed`` seeds any randomness the policy has.
+
+        ``group`` (0-based) is given only by evaluation harnesses; only oracles such as the group-specific
+        MARL policies use it (a deployed policy never knows the day's group).
+        """
 
     @abc.abstractmethod
     def act(self, obs: FloorObservation) -> np.ndarray:

@@ -22,7 +22,7 @@ def policy_seed(seed: int, day: int) -> list[int]:
 
 def run_day(floor: Floor, policy: Policy, group: int, seed: int, day: int = 0) -> DayMetrics:
     obs = floor.reset(day_seed(seed, day), group)
-    policy.reset(policy_seed(seed, day))
+    policy.reset(policy_seed(seed, day), group=group)
     while not floor.done:
         floor.step(policy.act(obs))
         obs = floor.observe()

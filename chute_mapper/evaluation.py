@@ -1,0 +1,47 @@
+"""Evaluate policies on induction groups: per-group means over days and seeds, and the summaries the
+paper's tables use (mean +- std over groups, the worst group)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from sim_node.floor import DayMetrics, Floor
+
+from .policy import Policy
+from .runner import run_day
+
+METRICS = ("recirculation_rate", "throughput", "recirculation_amount", "missed_departure", "chutes_assigned", "total_reward")
+
+
+@dataclass(frozen=True)
+class GroupResult:
+    policy: str
+    group: int  # 1-based
+    label: str
+    days: list[DayMetrics]
+
+    def mean(self, key: str) -> float:
+        return float(np.mean([getattr(d, key) for d in self.days]))
+
+    def to_dict(self) -> dict:
+        out = {"policy": self.policy, "group": self.group, "label": self.label, "n_days": len(self.days)}
+        out.update({k: self.mean(k) for k in METRICS})
+        return out
+
+
+def evaluate(floor: Floor, policy: Policy, groups: Sequence[int], days: int, seeds: Sequence[int], labels: Sequence[str]) -> list[GroupResult]:
+    """``groups`` 0-based; every (seed, day) pair is one test day, the same for every policy."""
+    out = []
+    for g in groups:
+        metrics = [run_day(floor, policy, g, s, d) for s in seeds for d in range(days)]
+        out.append(GroupResult(policy.name, g + 1, labels[g], metrics))
+    return out
+
+
+def summarise(results: Sequence[GroupResult], key: str = "recirculation_rate") -> dict[str, float]:
+    v = np.array([r.mean(key) for r in results])
+    worst = int(np.argmax(v)) if key in ("recirculation_rate", "recirculation_amount", "missed_departure") else int(np.argmin(v))
+    return {"mean": float(v.mean()), "std": float(v.std()), "worst": float(v[worst]), "worst_group": results[worst].group}

@@ -1,0 +1,74 @@
+"""The learned policy: the shared Q' network plus the integer program, behind the common Policy interface."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from sim_node.config import FloorConfig
+from sim_node.floor import FloorObservation
+
+from .allocation import allocate
+from .model_io import LoadedModel, load_group_specific, load_model, read_manifest
+from .policy import Policy
+from .qnet import SharedQNet
+
+
+class VDNPolicy(Policy):
+    def __init__(self, net: SharedQNet, cfg: FloorConfig, solver: str = "dp", name: str = "vdn"):
+        self.net = net.eval()
+        self.cfg = cfg
+        self.solver = solver
+        self.name = name
+
+    @staticmethod
+    def load(path: str | Path, cfg: FloorConfig, solver: str = "dp") -> "VDNPolicy":
+        m: LoadedModel = load_model(path, cfg)
+        if m.manifest["kind"] != "vdn":
+            from .model_io import ModelError
+
+            raise ModelError(f"{path} is a '{m.manifest['kind']}' model, not a chute-mapping (vdn) policy")
+        return VDNPolicy(m.net, cfg, solver, name=m.manifest.get("name", Path(path).name))
+
+    @torch.no_grad()
+    def q_values(self, features: np.ndarray) -> np.ndarray:
+        x = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))[None]
+        return self.net(x)[0].double().numpy()
+
+    def act(self, obs: FloorObservation) -> np.ndarray:
+        return allocate(self.q_values(obs.features()), obs.budget, self.solver)
+
+
+class GroupSpecificPolicy(Policy):
+    """The lower bound of the paper's tables: each group's own MARL policy, told the group (an oracle)."""
+
+    def __init__(self, members: dict[int, VDNPolicy], name: str = "group-specific"):
+        self.members = members
+        self.name = name
+        self.current: VDNPolicy | None = None
+
+    @staticmethod
+    def load(path: str | Path, cfg: FloorConfig, solver: str = "dp") -> "GroupSpecificPolicy":
+        manifest, loaded = load_group_specific(path, cfg)
+        members = {g: VDNPolicy(m.net, cfg, solver, name=f"group {g + 1}") for g, m in loaded.items()}
+        return GroupSpecificPolicy(members, name=manifest.get("name", "group-specific"))
+
+    def reset(self, seed, group=None) -> None:
+        if group is None or group not in self.members:
+            raise ValueError(f"the group-specific policy needs the day's group and has models for {sorted(g + 1 for g in self.members)}; got {None if group is None else group + 1}")
+        self.current = self.members[group]
+
+    def act(self, obs: FloorObservation) -> np.ndarray:
+        if self.current is None:
+            raise RuntimeError("reset(seed, group) the group-specific policy before acting")
+        return self.current.act(obs)
+
+
+def load_policy(path: str | Path, cfg: FloorConfig, solver: str = "dp") -> Policy:
+    """A VDN model directory or a directory of group-specific models."""
+    kind = read_manifest(path)["kind"]
+    if kind == "group-specific":
+        return GroupSpecificPolicy.load(path, cfg, solver)
+    return VDNPolicy.load(path, cfg, solver)

@@ -1,0 +1,161 @@
+"""Model directories: ``weights.safetensors`` (tensors only; loading cannot run code) + ``manifest.json``.
+
+The manifest says what the model is for (scenario, agent count, observation layout, action range,
+groups), how it was made (training command, config, seed, code version, wall time) and how it did
+(evaluation summary). Loading a model for a floor it does not fit fails with a message naming both sides.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import os
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+
+from sim_node.config import FloorConfig
+from sim_node.floor import FEATURE_NAMES
+
+from . import __version__
+from .qnet import BanditNet, NetShape, SharedQNet
+
+FORMAT = "chute_mapper.model/1"
+WEIGHTS = "weights.safetensors"
+MANIFEST = "manifest.json"
+KINDS = ("vdn", "cb", "group-specific")
+
+
+class ModelError(ValueError):
+    """A model directory is missing, damaged, or does not fit the floor; the message says which and why."""
+
+
+def code_version() -> dict[str, Any]:
+    root = Path(__file__).resolve().parents[1]
+    commit = None
+    dirty = None
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5).stdout.strip() or None
+        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True, text=True, timeout=5).stdout.strip())
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return {"package": __version__, "git_commit": commit, "git_dirty": dirty}
+
+
+def floor_signature(cfg: FloorConfig) -> dict[str, Any]:
+    return {
+        "n_agents": cfg.n_destinations,
+        "observation": list(FEATURE_NAMES),
+        "action_min": 0,
+        "action_max": cfg.action_max,
+    }
+
+
+def save_model(path: str | Path, net: torch.nn.Module, manifest: dict[str, Any]) -> Path:
+    """Write weights + manifest atomically enough: the manifest is written last."""
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    tensors = {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}
+    save_file(tensors, str(path / WEIGHTS))
+    full = {"format": FORMAT, "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"), **manifest}
+    tmp = path / f".{MANIFEST}.tmp"
+    tmp.write_text(json.dumps(full, indent=2, sort_keys=False) + "\n")
+    os.replace(tmp, path / MANIFEST)
+    return path
+
+
+def read_manifest(path: str | Path) -> dict[str, Any]:
+    path = Path(path)
+    if not path.is_dir():
+        raise ModelError(f"model directory {path} does not exist")
+    mf = path / MANIFEST
+    if not mf.is_file():
+        raise ModelError(f"{mf} is missing: {path} is not a model directory")
+    try:
+        data = json.loads(mf.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ModelError(f"{mf} is not valid JSON ({exc})") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise ModelError(f"{mf}: 'format' is {data.get('format') if isinstance(data, dict) else None!r}, expected {FORMAT!r}")
+    if data.get("kind") not in KINDS:
+        raise ModelError(f"{mf}: 'kind' is {data.get('kind')!r}, expected one of {KINDS}")
+    for key in ("scenario", "floor", "net") if data["kind"] != "group-specific" else ("scenario", "floor", "members"):
+        if key not in data:
+            raise ModelError(f"{mf}: field '{key}' is missing")
+    return data
+
+
+def check_fits(manifest: dict[str, Any], cfg: FloorConfig, where: str) -> None:
+    """Raise ModelError naming both sides when the model was made for another kind of floor."""
+    have = manifest["floor"]
+    want = floor_signature(cfg)
+    problems = []
+    if have.get("n_agents") != want["n_agents"]:
+        problems.append(f"{have.get('n_agents')} agents (destinations), the floor has {want['n_agents']}")
+    if list(have.get("observation", [])) != want["observation"]:
+        problems.append(f"observation layout {have.get('observation')}, the floor gives {want['observation']}")
+    if have.get("action_max") != want["action_max"] or have.get("action_min", 0) != 0:
+        problems.append(f"actions {have.get('action_min', 0)}..{have.get('action_max')}, the floor allows 0..{want['action_max']}")
+    if problems:
+        raise ModelError(f"model {where} does not fit this floor: the model has " + "; ".join(problems))
+
+
+def _load_weights(path: Path) -> dict[str, torch.Tensor]:
+    wf = path / WEIGHTS
+    if not wf.is_file():
+        raise ModelError(f"{wf} is missing")
+    try:
+        return load_file(str(wf))
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise ModelError(f"{wf} cannot be read as safetensors ({exc})") from None
+
+
+@dataclass
+class LoadedModel:
+    path: Path
+    manifest: dict[str, Any]
+    net: torch.nn.Module
+
+
+def load_model(path: str | Path, cfg: FloorConfig | None = None) -> LoadedModel:
+    """Load a VDN or CB model directory; with ``cfg``, also check that it fits that floor."""
+    path = Path(path)
+    manifest = read_manifest(path)
+    if manifest["kind"] == "group-specific":
+        raise ModelError(f"{path} holds one model per group; load it with load_group_specific")
+    if cfg is not None:
+        check_fits(manifest, cfg, str(path))
+    try:
+        shape = NetShape.from_dict(manifest["net"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ModelError(f"{path / MANIFEST}: field 'net' is incomplete ({exc})") from None
+    net: torch.nn.Module
+    if manifest["kind"] == "vdn":
+        net = SharedQNet(shape)
+    else:
+        net = BanditNet(shape, int(manifest.get("n_groups", 0)) or len(manifest.get("groups", [])))
+    state = _load_weights(path)
+    try:
+        net.load_state_dict(state, strict=True)
+    except RuntimeError as exc:
+        first = str(exc).splitlines()[0]
+        raise ModelError(f"{path / WEIGHTS} does not match the network in the manifest ({first})") from None
+    net.eval()
+    return LoadedModel(path, manifest, net)
+
+
+def load_group_specific(path: str | Path, cfg: FloorConfig | None = None) -> tuple[dict[str, Any], dict[int, LoadedModel]]:
+    """A directory of one VDN model per group: {group (0-based): model}."""
+    path = Path(path)
+    manifest = read_manifest(path)
+    if manifest["kind"] != "group-specific":
+        raise ModelError(f"{path} is a '{manifest['kind']}' model, not a set of group-specific models")
+    members = {}
+    for g_str, sub in manifest["members"].items():
+        members[int(g_str)] = load_model(path / sub, cfg)
+    return manifest, members

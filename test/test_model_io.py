@@ -1,0 +1,81 @@
+import json
+import dataclasses
+
+import pytest
+import torch
+
+from chute_mapper.learned_policy import VDNPolicy, load_policy
+from chute_mapper.model_io import ModelError, floor_signature, load_model, read_manifest, save_model
+from chute_mapper.qnet import NetShape, SharedQNet
+from sim_node.floor import FEATURE_NAMES
+
+
+def _save(tmp_path, cfg, **manifest):
+    shape = NetShape(cfg.n_destinations, len(FEATURE_NAMES), cfg.action_max + 1, 4, (8,))
+    net = SharedQNet(shape)
+    base = {"kind": "vdn", "name": "t", "scenario": {"name": "x"}, "floor": floor_signature(cfg), "net": shape.to_dict()}
+    base.update(manifest)
+    return save_model(tmp_path / "model", net, base), net
+
+
+def test_round_trip_loads_the_same_weights(tmp_path, simplified):
+    cfg = simplified.config.floor
+    path, net = _save(tmp_path, cfg)
+    m = load_model(path, cfg)
+    for k, v in net.state_dict().items():
+        assert torch.equal(v, m.net.state_dict()[k])
+    assert (path / "weights.safetensors").read_bytes()[:8] != b"\x80\x04\x95"  # not a pickle
+    pol = load_policy(path, cfg)
+    assert isinstance(pol, VDNPolicy)
+    obs = simplified.floor().reset(0, 0)
+    a = pol.act(obs)
+    assert a.sum() <= obs.budget
+
+
+def test_a_model_for_another_floor_is_refused_naming_both_sides(tmp_path, simplified, large_scale):
+    path, _ = _save(tmp_path, simplified.config.floor)
+    with pytest.raises(ModelError) as exc:
+        load_model(path, large_scale.config.floor)
+    msg = str(exc.value)
+    assert "20 agents" in msg and "has 120" in msg and "0..1" in msg and "0..10" in msg
+
+
+def test_changed_observation_layout_is_refused(tmp_path, simplified):
+    cfg = simplified.config.floor
+    sig = floor_signature(cfg)
+    sig["observation"] = sig["observation"][:-1]
+    path, _ = _save(tmp_path, cfg, floor=sig)
+    with pytest.raises(ModelError, match="observation layout"):
+        load_model(path, cfg)
+
+
+def test_missing_and_corrupt_files_get_clear_errors(tmp_path, simplified):
+    cfg = simplified.config.floor
+    with pytest.raises(ModelError, match="does not exist"):
+        load_model(tmp_path / "nowhere", cfg)
+    path, _ = _save(tmp_path, cfg)
+    (path / "weights.safetensors").write_bytes(b"garbage" * 10)
+    with pytest.raises(ModelError, match="cannot be read as safetensors"):
+        load_model(path, cfg)
+    (path / "weights.safetensors").unlink()
+    with pytest.raises(ModelError, match="weights.safetensors is missing"):
+        load_model(path, cfg)
+    (path / "manifest.json").write_text("{not json")
+    with pytest.raises(ModelError, match="not valid JSON"):
+        read_manifest(path)
+    (path / "manifest.json").write_text(json.dumps({"format": "other"}))
+    with pytest.raises(ModelError, match="'format'"):
+        read_manifest(path)
+    (path / "manifest.json").unlink()
+    with pytest.raises(ModelError, match="manifest.json is missing"):
+        read_manifest(path)
+
+
+def test_weights_that_do_not_match_the_manifest_are_refused(tmp_path, simplified):
+    cfg = simplified.config.floor
+    path, _ = _save(tmp_path, cfg)
+    m = json.loads((path / "manifest.json").read_text())
+    m["net"]["hidden"] = [16]
+    (path / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(ModelError, match="does not match the network"):
+        load_model(path, cfg)

@@ -1,0 +1,38 @@
+import numpy as np
+import pytest
+import torch
+
+from chute_mapper.qnet import BanditNet, NetShape, SharedQNet, joint_q
+
+
+def test_one_shared_network_scores_every_agent():
+    shape = NetShape(n_agents=5, n_features=8, n_actions=3, embed_dim=4, hidden=(16,))
+    net = SharedQNet(shape)
+    x = torch.randn(7, 5, 8)
+    q = net(x)
+    assert q.shape == (7, 5, 3)
+    # same features, different identities -> different values (the embedding tells agents apart)
+    same = torch.zeros(1, 5, 8)
+    out = net(same)[0]
+    assert not torch.allclose(out[0], out[1])
+    # parameter count does not grow with copies: one body for all agents
+    n_params = sum(p.numel() for p in net.body.parameters())
+    assert n_params == (4 + 8) * 16 + 16 + 16 * 3 + 3
+
+
+def test_joint_q_is_the_vdn_sum():
+    q = torch.tensor([[[1.0, 2.0], [3.0, 5.0]]])
+    assert joint_q(q, torch.tensor([[1, 0]])).item() == pytest.approx(5.0)
+    assert joint_q(q, torch.tensor([[0, 1]])).item() == pytest.approx(6.0)
+
+
+def test_bandit_predicts_one_value_per_group():
+    shape = NetShape(n_agents=4, n_features=8, n_actions=11, embed_dim=4, hidden=(8,))
+    cb = BanditNet(shape, n_groups=21)
+    out = cb(torch.randn(3, 4, 8), torch.randint(0, 11, (3, 4)))
+    assert out.shape == (3, 21)
+    a = torch.zeros(1, 4, dtype=torch.long)
+    b = a.clone()
+    b[0, 2] = 7
+    x = torch.randn(1, 4, 8)
+    assert not torch.allclose(cb(x, a), cb(x, b))  # the joint action is part of the context
