@@ -7,14 +7,19 @@ line naming the input, with exit status 2; a traceback means a bug.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
+import shlex
 import sys
+from importlib import resources
+from pathlib import Path
 from typing import Sequence
 
 from sim_node.config import ConfigError
 from sim_node.scenario import Scenario
 
-from .baselines import BASELINES, forecast_distribution, make_baseline
+from .baselines import BASELINES, ForecastStaticPolicy, forecast_distribution, make_baseline
+from .model_io import ModelError
 from .runner import RunResult, simulate
 
 METRIC_COLUMNS = (
@@ -86,6 +91,121 @@ def print_run(result: RunResult, scenario: Scenario, as_json: bool, extra: dict 
     print(format_table(rows))
 
 
+def default_model_dir(scenario_name: str) -> Path:
+    """The shipped DRMARL (Q_CB) model of a preset scenario."""
+    ref = resources.files("chute_mapper") / "models" / scenario_name
+    path = Path(str(ref))
+    if not (path / "manifest.json").is_file():
+        raise UsageError(f"no shipped default model for scenario '{scenario_name}' (looked in {path})")
+    return path
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from .training.config import default_train_config, load_train_config
+    from .training.train import parse_groups, train
+
+    scenario = _load_scenario(args.scenario)
+    try:
+        cfg = default_train_config(scenario.name)
+        if args.config:
+            cfg = load_train_config(args.config, cfg)
+        if args.episodes is not None:
+            cfg = cfg.with_overrides(episodes=args.episodes)
+        groups = parse_groups(args.groups, scenario)
+        if args.algo == "drmarl" and args.group_selection is None:
+            raise UsageError("--algo drmarl needs --group-selection cb|random|exhaustive")
+        run = train(
+            args.algo, scenario, cfg, args.seed, Path(args.out), groups=groups, group_selection=args.group_selection,
+            marl_model=Path(args.marl_model) if args.marl_model else None,
+            cb_model=Path(args.cb_model) if args.cb_model else None,
+            command=args.command_line, summary_days=args.summary_days, progress=not args.no_progress,
+        )
+    except (ConfigError, ModelError) as exc:
+        raise UsageError(str(exc)) from None
+    t = run.manifest.get("training", {})
+    print(f"wrote {run.path} ({run.manifest['kind']}, {t.get('wall_s', 0):.1f} s of training)")
+    ev = run.manifest.get("evaluation")
+    if ev and "mean_recirculation_rate" in ev:
+        print(
+            f"test days: mean recirculation {100 * ev['mean_recirculation_rate']:.2f}% +- {100 * ev['std_recirculation_rate']:.2f}%, "
+            f"worst group {ev['worst_group']}: {100 * ev['worst_recirculation_rate']:.2f}%"
+        )
+    elif ev and "abs_error_pct" in ev:
+        print(f"Q_CB on test days: mean abs error {ev['abs_error_pct']:.3f}% of a step's packages, worst group found {100 * ev['argmin_hit_rate']:.1f}% of steps")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from .evaluation import evaluate, summarise
+    from .learned_policy import load_policy
+    from .plots import bars_by_group
+    from .training.train import parse_groups
+
+    scenario = _load_scenario(args.scenario)
+    cfg = scenario.config.floor
+    try:
+        groups = parse_groups(args.groups, scenario)
+        seeds = [int(x) for x in args.seeds.split(",")]
+    except (ConfigError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    policies = []
+    for spec in args.model or []:
+        path = default_model_dir(scenario.name) if spec == "default" else Path(spec)
+        try:
+            pol = load_policy(path, cfg, args.solver)
+        except ModelError as exc:
+            raise UsageError(str(exc)) from None
+        if spec == "default":
+            pol.name = f"default ({pol.name})"
+        policies.append(pol)
+    for name in [p for p in (args.policy or "").split(",") if p]:
+        try:
+            if name == "static":
+                policies.append(ForecastStaticPolicy(cfg, scenario.groups, scenario.years(), args.forecast))
+            else:
+                policies.append(make_baseline(name, cfg, seed=seeds[0]))
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+    if not policies:
+        raise UsageError("nothing to evaluate: give --model DIR|default and/or --policy static,reactive,random")
+    floor = scenario.floor()
+    results = {pol.name: evaluate(floor, pol, groups, args.days, seeds, scenario.groups.labels) for pol in policies}
+    out = {
+        name: {"groups": [r.to_dict() for r in rows], "summary": {k: summarise(rows, k) for k in ("recirculation_rate", "throughput", "recirculation_amount")}}
+        for name, rows in results.items()
+    }
+    if args.out:
+        od = Path(args.out)
+        od.mkdir(parents=True, exist_ok=True)
+        with open(od / "evaluation.csv", "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(next(iter(out.values()))["groups"][0].keys()))
+            w.writeheader()
+            for v in out.values():
+                w.writerows(v["groups"])
+        nums = [g + 1 for g in groups]
+        bars_by_group({n: [100 * r.mean("recirculation_rate") for r in rows] for n, rows in results.items()}, nums, "recirculation rate (%)", f"{scenario.name}: recirculation rate by group", od / "recirculation_rate.png")
+        bars_by_group({n: [r.mean("throughput") for r in rows] for n, rows in results.items()}, nums, "packages sorted a day", f"{scenario.name}: throughput by group", od / "throughput.png")
+    if args.json:
+        print(json.dumps({"scenario": scenario.name, "days": args.days, "seeds": seeds, "policies": out}, indent=2))
+        return 0
+    print(f"scenario {scenario.name}: {args.days} day(s) x seeds {seeds} per group")
+    names = list(results)
+    head = f"{'group':>6s} {'label':>11s} " + " ".join(f"{n[:22]:>22s}" for n in names)
+    print("recirculation rate (%), throughput in parentheses")
+    print(head)
+    print("-" * len(head))
+    for k, g in enumerate(groups):
+        cells = " ".join(f"{100 * results[n][k].mean('recirculation_rate'):>10.2f} ({results[n][k].mean('throughput'):>9.0f})" for n in names)
+        print(f"{g + 1:>6d} {scenario.groups.labels[g]:>11s} {cells}")
+    print("-" * len(head))
+    for label, key in (("mean", "mean"), ("std", "std"), ("worst", "worst")):
+        cells = " ".join(f"{100 * summarise(results[n])[key]:>22.2f}" for n in names)
+        print(f"{label:>18s} {cells}")
+    if args.out:
+        print(f"wrote {Path(args.out) / 'evaluation.csv'}, recirculation_rate.png, throughput.png")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="chute-mapper", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -103,12 +223,42 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--json", action="store_true", help="print JSON instead of a table")
     s.set_defaults(func=cmd_simulate)
+
+    t = sub.add_parser("train", help="train a MARL, group-specific MARL, Q_CB or DRMARL model")
+    t.add_argument("--algo", required=True, choices=("marl", "group-marl", "cb", "drmarl"))
+    t.add_argument("--group-selection", choices=("cb", "random", "exhaustive"), help="drmarl: how each step's group is chosen")
+    t.add_argument("--scenario", default="simplified")
+    t.add_argument("--episodes", type=int, help="training episodes (default: the scenario's training config)")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--out", required=True, help="model directory to write")
+    t.add_argument("--groups", default=None, help="training groups for marl/group-marl: all, yearN, or 1,2,3")
+    t.add_argument("--marl-model", help="cb: the MARL policy that explores (default: train one first)")
+    t.add_argument("--cb-model", help="drmarl with cb: the Q_CB model (default: train MARL and Q_CB first)")
+    t.add_argument("--config", help="YAML file of training settings (overrides the scenario's defaults)")
+    t.add_argument("--summary-days", type=int, default=2, help="test days per group for the manifest's evaluation")
+    t.add_argument("--no-progress", action="store_true")
+    t.set_defaults(func=cmd_train)
+
+    e = sub.add_parser("evaluate", help="evaluate models and baselines on induction groups (table, CSV, PNG)")
+    e.add_argument("--model", action="append", help="model directory, or 'default' for the shipped model (repeatable)")
+    e.add_argument("--policy", default="", help="baselines to include: static,reactive,random")
+    e.add_argument("--forecast", default="group", help="static plans' forecast: group, mixture, yearN")
+    e.add_argument("--scenario", default="simplified")
+    e.add_argument("--groups", default="all", help="all, yearN, or 1,2,3")
+    e.add_argument("--days", type=int, default=2)
+    e.add_argument("--seeds", default="0", help="comma list of test seeds")
+    e.add_argument("--solver", default="dp", choices=("dp", "ortools"))
+    e.add_argument("--out", help="directory for evaluation.csv and the PNG plots")
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(func=cmd_evaluate)
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
+    args.command_line = "chute-mapper " + " ".join(shlex.quote(a) for a in argv)
     if getattr(args, "days", 1) is not None and getattr(args, "days", 1) < 1:
         parser.error(f"--days must be >= 1, got {args.days}")
     try:

@@ -326,6 +326,24 @@ def observation_features(cfg: FloorConfig, step, budget, chutes, recirc_total, r
     return f
 
 
+def state_features(dyn: FloorDynamics, st: FloorState) -> np.ndarray:
+    """(B, D, F) features of every copy in a batch: what FloorObservation.features() gives for each."""
+    cfg = dyn.cfg
+    t = min(st.step, cfg.n_steps - 1)
+    shape = st.chutes.shape
+    return observation_features(
+        cfg,
+        np.full(shape[0], st.step),
+        cfg.n_chutes - st.chutes.sum(axis=1),
+        st.chutes,
+        st.recirculated,
+        st.recirc_last,
+        st.vehicle_load,
+        np.broadcast_to(dyn.steps_to_departure[t], shape),
+        np.broadcast_to(st.step > dyn.last_departure, shape),
+    )
+
+
 @dataclass(frozen=True)
 class DayMetrics:
     """The paper's per-day metrics (Tables 1-3) plus what explains them."""

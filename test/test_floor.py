@@ -305,3 +305,19 @@ def test_every_over_budget_action_is_refused_and_changes_nothing(simplified, see
     with pytest.raises(InfeasibleActionError, match=f"asks for {total} new chutes but only 10"):
         floor.step(a)
     assert floor.state.equals(before)
+
+
+def test_batched_features_equal_each_copys_observation(large_scale):
+    from sim_node.floor import state_features
+
+    floor = large_scale.floor()
+    floor.reset(2, 3)
+    pol = ReactivePolicy(large_scale.config.floor)
+    _policy_actions(floor, pol, steps=100)
+    batched = floor.step_all_groups(pol.act(floor.observe()))
+    feats = state_features(floor.dyn, batched.state)
+    snap = floor.snapshot()
+    for g in (0, 7, 20):
+        floor.restore(snap)
+        floor.commit(batched, g)
+        np.testing.assert_array_equal(feats[g], floor.observe().features())

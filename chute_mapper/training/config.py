@@ -1,0 +1,103 @@
+"""Training hyper-parameters, typed and loaded from YAML (defaults per scenario in ``defaults/``)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+from sim_node.config import ConfigError, from_mapping, load_yaml
+
+
+@dataclass(frozen=True)
+class CBConfig:
+    """Algorithm 1: the contextual-bandit predictor of the worst-case group."""
+
+    episodes: int = 40
+    lr: float = 1e-3
+    batch_size: int = 64
+    buffer_size: int = 20000
+    eps_start: float = 1.0  # epsilon_CB: chance of a uniformly random group instead of argmin Q_CB
+    eps_end: float = 0.1
+    hidden: tuple[int, ...] = (64, 64)
+    train_every: int = 1
+    marl_episodes: int = 0  # episodes of the exploration MARL policy, when none is given (0: same as train)
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1 or self.batch_size < 1 or self.buffer_size < self.batch_size:
+            raise ConfigError("cb: episodes and batch_size must be >= 1 and buffer_size >= batch_size")
+        if not (0 <= self.eps_end <= self.eps_start <= 1):
+            raise ConfigError(f"cb: need 0 <= eps_end <= eps_start <= 1, got {self.eps_start}, {self.eps_end}")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    episodes: int = 300
+    gamma: float = 0.95
+    lr: float = 5e-4
+    batch_size: int = 64
+    buffer_size: int = 50000
+    learning_starts: int = 200  # environment steps before the first update
+    train_every: int = 1  # environment steps per gradient step
+    target_update: int = 200  # gradient steps between target-network copies
+    eps_start: float = 1.0
+    eps_end: float = 0.05
+    eps_fraction: float = 0.5  # share of the training steps over which epsilon decays linearly
+    exploration: Literal["uniform_joint", "per_agent", "q_noise"] = "uniform_joint"
+    embed_dim: int = 16
+    hidden: tuple[int, ...] = (64, 64)
+    loss: Literal["mse", "huber"] = "mse"
+    td: Literal["joint", "per_agent", "priced"] = "joint"  # see learner.py
+    double_q: bool = False
+    grad_clip: float = 10.0
+    worst_case: Literal["reward", "return"] = "reward"  # what DRMARL minimises over groups (eq. 13 / eq. 17)
+    torch_threads: int = 1
+    eval_every: int = 0  # episodes between validation runs (0: never)
+    select: Literal["final", "mean", "worst"] = "final"  # which checkpoint training returns (see loop.py)
+    cb: CBConfig = field(default_factory=CBConfig)
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise ConfigError(f"episodes must be >= 1, got {self.episodes}")
+        if not 0 < self.gamma <= 1:
+            raise ConfigError(f"gamma must be in (0, 1], got {self.gamma}")
+        if self.lr <= 0:
+            raise ConfigError(f"lr must be > 0, got {self.lr}")
+        if self.batch_size < 1 or self.buffer_size < self.batch_size:
+            raise ConfigError("batch_size must be >= 1 and buffer_size >= batch_size")
+        if not (0 <= self.eps_end <= self.eps_start <= 1) or not 0 < self.eps_fraction <= 1:
+            raise ConfigError("need 0 <= eps_end <= eps_start <= 1 and 0 < eps_fraction <= 1")
+        if self.train_every < 1 or self.target_update < 1:
+            raise ConfigError("train_every and target_update must be >= 1")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def with_overrides(self, **kw) -> "TrainConfig":
+        return dataclasses.replace(self, **kw)
+
+
+def default_train_config(scenario_name: str) -> TrainConfig:
+    ref = resources.files("chute_mapper.training") / "defaults" / f"{scenario_name}.yaml"
+    if not ref.is_file():
+        return TrainConfig()
+    with resources.as_file(ref) as path:
+        return load_train_config(path)
+
+
+def load_train_config(path: str | Path, base: TrainConfig | None = None) -> TrainConfig:
+    """Load a YAML file of training settings; keys it does not give keep ``base``'s values."""
+    data = load_yaml(path)
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping of training settings")
+    merged = (base or TrainConfig()).to_dict()
+    for k, v in data.items():
+        if k == "cb" and isinstance(v, dict):
+            merged["cb"] = {**merged["cb"], **v}
+        else:
+            merged[k] = v
+    return from_mapping(TrainConfig, merged, str(path))

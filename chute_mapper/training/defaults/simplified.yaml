@@ -1,0 +1,23 @@
+# Training settings for the simplified floor (Section 5.1: 300 episodes).
+episodes: 300
+gamma: 0.99
+lr: 0.001
+batch_size: 64
+buffer_size: 20000
+learning_starts: 100
+train_every: 1
+target_update: 100
+eps_start: 1.0
+eps_end: 0.05
+eps_fraction: 0.5
+exploration: uniform_joint
+embed_dim: 8
+hidden: [64, 64]
+worst_case: reward
+cb:
+  episodes: 100
+  lr: 0.001
+  batch_size: 64
+  eps_start: 1.0
+  eps_end: 0.1
+  hidden: [64, 64]

@@ -1,0 +1,115 @@
+"""Which induction group each training step runs under.
+
+* ``EpisodeGroups`` (MARL, group-specific MARL): the day's group is drawn from a set at the start of the
+  episode and kept all day.
+* ``RandomGroups`` (DRMARL random): a uniformly random group every step (Section 5.1's ablation).
+* ``BanditGroups`` (DRMARL with Q_CB, Algorithm 2 line 7): g' = argmin_g Q_CB(s_t, a_t, g).
+* ``ExhaustiveGroups`` (DRMARL exhaustive): the true argmin, by advancing copies of (s, a) one step under
+  every group at once (the floor's batched step). ``worst_case="reward"`` minimises the reward (eq. 13);
+  ``"return"`` minimises reward + gamma max_a' Qbar(s'_g, a') (eq. 17: reward and next state together).
+
+Each selector executes the step on the floor and reports the group it used and how many single-group
+simulator steps it cost (exhaustive costs one per group).
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+
+from sim_node.floor import Floor, StepOutcome, state_features
+
+from ..qnet import BanditNet
+
+
+@dataclass(frozen=True)
+class StepResult:
+    outcome: StepOutcome
+    group: int
+    simulated_steps: int
+
+
+class GroupSelector(abc.ABC):
+    name = "groups"
+
+    def episode_group(self, rng: np.random.Generator, n_groups: int) -> int:
+        return int(rng.integers(n_groups))
+
+    @abc.abstractmethod
+    def step(self, floor: Floor, features: np.ndarray, actions: np.ndarray) -> StepResult: ...
+
+
+class EpisodeGroups(GroupSelector):
+    name = "episode"
+
+    def __init__(self, groups: Sequence[int]):
+        if len(groups) == 0:
+            raise ValueError("training needs at least one group")
+        self.groups = np.asarray(groups, dtype=np.int64)
+
+    def episode_group(self, rng, n_groups):
+        return int(rng.choice(self.groups))
+
+    def step(self, floor, features, actions):
+        return StepResult(floor.step(actions), floor.group, 1)
+
+
+class RandomGroups(GroupSelector):
+    name = "random"
+
+    def __init__(self, n_groups: int, seed=0):
+        self.n_groups = n_groups
+        self.rng = np.random.default_rng(seed)
+
+    def step(self, floor, features, actions):
+        g = int(self.rng.integers(self.n_groups))
+        return StepResult(floor.step(actions, group=g), g, 1)
+
+
+class BanditGroups(GroupSelector):
+    name = "cb"
+
+    def __init__(self, cb: BanditNet):
+        self.cb = cb
+
+    @torch.no_grad()
+    def predict(self, features: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        x = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))[None]
+        a = torch.from_numpy(np.asarray(actions, dtype=np.int64))[None]
+        return self.cb(x, a)[0].double().numpy()
+
+    def step(self, floor, features, actions):
+        g = int(np.argmin(self.predict(features, actions)))
+        return StepResult(floor.step(actions, group=g), g, 1)
+
+
+class ExhaustiveGroups(GroupSelector):
+    name = "exhaustive"
+
+    def __init__(self, worst_case: str, gamma: float, reward_scale: float, value_fn: Callable | None):
+        if worst_case == "return" and value_fn is None:
+            raise ValueError("exhaustive selection of the worst return needs a value function")
+        self.worst_case = worst_case
+        self.gamma = gamma
+        self.reward_scale = reward_scale
+        self.value_fn = value_fn
+
+    def scores(self, floor: Floor, actions: np.ndarray):
+        batched = floor.step_all_groups(actions)
+        score = batched.outcome.rewards.sum(axis=1) * self.reward_scale
+        if self.worst_case == "return" and batched.state.step < floor.cfg.n_steps:
+            feats = state_features(floor.dyn, batched.state)
+            budgets = floor.cfg.n_chutes - batched.state.chutes.sum(axis=1)
+            score = score + self.gamma * self.value_fn(feats, budgets)
+        return batched, score
+
+    def step(self, floor, features, actions):
+        batched, score = self.scores(floor, actions)
+        g = int(np.argmin(score))
+        floor.commit(batched, g)
+        out = batched.outcome
+        return StepResult(StepOutcome(*(np.asarray(x)[g] for x in (out.arrivals, out.inducted, out.sorted, out.recirculated, out.released, out.rewards))), g, len(batched.groups))

@@ -1,0 +1,77 @@
+"""The learner: VDN TD loss with a target network; the target's max is over FEASIBLE joint actions.
+
+    a'* = argmax_{a' : sum a' <= budget(s')} sum_i Qbar'(i, o'_i, a'_i)      (Section 3.4, batched DP)
+
+``td: joint`` regresses the joint Q on the team reward: (sum_i Q'_i - [r + gamma sum_i Qbar'_i(a'*_i)])^2.
+``td: per_agent`` uses the paper's per-agent rewards r_i (Section 3.1): sum_i (Q'_i - [r_i + gamma
+Qbar'_i(a'*_i)])^2. Both targets sum to the same joint target; the per-agent one gives each destination
+its own recirculation as credit instead of the whole floor's, which is far less noisy with many agents.
+In both, a'* is the budget-constrained joint argmax, not each agent's unconstrained max.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import torch
+from torch import nn
+
+from ..allocation import allocate_batch, best_values
+from ..qnet import SharedQNet, joint_q
+from .config import TrainConfig
+
+
+class VDNLearner:
+    def __init__(self, net: SharedQNet, cfg: TrainConfig):
+        self.net = net
+        self.cfg = cfg
+        self.target = copy.deepcopy(net)
+        self.target.requires_grad_(False)
+        self.opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+        self.updates = 0
+        self.loss_fn = nn.MSELoss() if cfg.loss == "mse" else nn.SmoothL1Loss()
+
+    @torch.no_grad()
+    def target_values(self, features: np.ndarray, budgets: np.ndarray) -> np.ndarray:
+        """max over feasible joint actions of the target network's joint Q, for each state: (K,)."""
+        q = self.target(torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))).numpy()
+        return best_values(q, budgets, dtype=np.float32)
+
+    def update(self, batch: dict[str, np.ndarray]) -> float:
+        s = torch.from_numpy(batch["s"])
+        a = torch.from_numpy(batch["a"])
+        r = torch.from_numpy(batch["r"])  # (B, N)
+        done = torch.from_numpy(batch["done"])
+        if self.cfg.td == "joint":
+            s2 = torch.from_numpy(batch["s2"])
+            if self.cfg.double_q:
+                with torch.no_grad():
+                    # double DQN: the online network picks the feasible joint action, the target scores it
+                    best, _ = allocate_batch(self.net(s2).numpy(), batch["budget2"], dtype=np.float32)
+                    nxt = joint_q(self.target(s2), torch.from_numpy(best))
+            else:
+                nxt = torch.from_numpy(self.target_values(batch["s2"], batch["budget2"]).astype(np.float32))
+            y = r.sum(dim=1) + self.cfg.gamma * (1.0 - done) * nxt
+            pred = joint_q(self.net(s), a)
+        else:
+            with torch.no_grad():
+                qn = self.target(torch.from_numpy(batch["s2"]))
+                best, _, price = allocate_batch(qn.numpy(), batch["budget2"], want_actions=True, dtype=np.float32, marginal=True)
+                nxt = qn.gather(-1, torch.from_numpy(best).unsqueeze(-1)).squeeze(-1)
+            y = r + self.cfg.gamma * (1.0 - done)[:, None] * nxt
+            if self.cfg.td == "priced":
+                # a chute taken now and still held at s' is one chute fewer in s''s budget: charge its
+                # shadow price there, V(s', M'+1) - V(s', M'), to the agent that took it
+                charge = torch.from_numpy(price.astype(np.float32))[:, None] * torch.from_numpy(batch["kept"]).float()
+                y = y - self.cfg.gamma * (1.0 - done)[:, None] * charge
+            pred = self.net(s).gather(-1, a.unsqueeze(-1)).squeeze(-1)
+        loss = self.loss_fn(pred, y)
+        self.opt.zero_grad()
+        loss.backward()
+        nn.utils.clip_grad_norm_(self.net.parameters(), self.cfg.grad_clip)
+        self.opt.step()
+        self.updates += 1
+        if self.updates % self.cfg.target_update == 0:
+            self.target.load_state_dict(self.net.state_dict())
+        return float(loss.item())

@@ -1,0 +1,174 @@
+"""The training loop for the shared Q' network (CleanRL-style: one readable function).
+
+Used by MARL, group-specific MARL and every DRMARL variant; they differ only in the GroupSelector that
+decides which induction group each step runs under.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from sim_node.floor import FEATURE_NAMES
+from sim_node.scenario import Scenario
+
+from ..evaluation import evaluate, summarise
+from ..learned_policy import VDNPolicy
+from ..qnet import NetShape, SharedQNet
+from .config import TrainConfig
+from .controller import VDNController
+from .groups import ExhaustiveGroups, GroupSelector
+from .learner import VDNLearner
+from .replay import ReplayBuffer
+
+TRAIN_SEED_TAG = 104729  # training days are [seed, TAG, episode]: never the same as a test day [seed, day]
+VALIDATION_SEED = 900001  # validation days for checkpoint selection: [VALIDATION_SEED, day]; tests use small seeds
+
+CURVE_FIELDS = (
+    "episode", "env_steps", "simulated_steps", "updates", "wall_s", "epsilon", "group", "train_return",
+    "train_recirculation_rate", "train_throughput", "loss", "eval_mean_recirculation_rate",
+    "eval_worst_recirculation_rate",
+)
+
+
+def reward_scale(scenario: Scenario) -> float:
+    """Rewards are divided by the packages of an average step, so a step's team reward is O(1)."""
+    ind, floor = scenario.config.induction, scenario.config.floor
+    per_step = ind.volume if ind.volume_mode == "per_step" else ind.volume / floor.n_steps
+    return 1.0 / per_step
+
+
+def net_shape(scenario: Scenario, cfg: TrainConfig) -> NetShape:
+    f = scenario.config.floor
+    return NetShape(f.n_destinations, len(FEATURE_NAMES), f.action_max + 1, cfg.embed_dim, tuple(cfg.hidden))
+
+
+@dataclass
+class TrainResult:
+    net: SharedQNet
+    shape: NetShape
+    curves: list[dict] = field(default_factory=list)
+    wall_s: float = 0.0
+    env_steps: int = 0
+    simulated_steps: int = 0
+    updates: int = 0
+    selected_episode: int | None = None
+
+
+def train_vdn(
+    scenario: Scenario,
+    cfg: TrainConfig,
+    selector: GroupSelector,
+    seed: int,
+    eval_groups: list[int] | None = None,
+    curves_csv: Path | None = None,
+    label: str = "train",
+    progress: bool = True,
+) -> TrainResult:
+    """Train the shared Q' under ``selector``'s groups.
+
+    Every ``cfg.eval_every`` episodes the greedy policy is run on one validation day of each of
+    ``eval_groups`` (days never used for training or testing); with ``cfg.select`` = ``mean`` or ``worst``
+    the returned network is the checkpoint with the best mean or worst-group recirculation rate there
+    (each method selects on its own objective: MARL on the mean over its training groups, DRMARL on the
+    worst group of the ambiguity set); ``final`` keeps the last one.
+    """
+    import copy
+
+    eval_every = cfg.eval_every if eval_groups else 0
+    torch.manual_seed(seed)
+    torch.set_num_threads(cfg.torch_threads)
+    rng = np.random.default_rng([seed, 1])
+    floor = scenario.floor()
+    fcfg = scenario.config.floor
+    shape = net_shape(scenario, cfg)
+    net = SharedQNet(shape)
+    controller = VDNController(net, fcfg, cfg.exploration, seed=[seed, 2])
+    learner = VDNLearner(net, cfg)
+    if isinstance(selector, ExhaustiveGroups) and selector.value_fn is None and selector.worst_case == "return":
+        selector.value_fn = learner.target_values
+    buffer = ReplayBuffer(cfg.buffer_size, shape.n_agents, shape.n_features, seed=[seed, 3])
+    scale = reward_scale(scenario)
+    total_steps = cfg.episodes * fcfg.n_steps
+    decay_steps = max(1, int(cfg.eps_fraction * total_steps))
+    result = TrainResult(net, shape)
+    best_score, best_state, best_episode = np.inf, None, None
+    writer = None
+    fh = None
+    if curves_csv is not None:
+        curves_csv.parent.mkdir(parents=True, exist_ok=True)
+        fh = open(curves_csv, "w", newline="")
+        writer = csv.DictWriter(fh, fieldnames=CURVE_FIELDS)
+        writer.writeheader()
+    t0 = time.perf_counter()
+    bar = tqdm(range(cfg.episodes), desc=label, disable=not progress, leave=False, dynamic_ncols=True)
+    try:
+        for ep in bar:
+            group = selector.episode_group(rng, len(scenario.groups))
+            obs = floor.reset([seed, TRAIN_SEED_TAG, ep], group)
+            feats = obs.features()
+            ep_return, losses = 0.0, []
+            while not floor.done:
+                eps = max(cfg.eps_end, cfg.eps_start - (cfg.eps_start - cfg.eps_end) * result.env_steps / decay_steps)
+                a = controller.act(obs, eps)
+                step = selector.step(floor, feats, a)
+                r = step.outcome.rewards * scale
+                obs2 = floor.observe()
+                feats2 = obs2.features()
+                kept = np.where(step.outcome.released, 0, a)
+                buffer.add(feats, a, r, feats2, obs2.budget, floor.done, step.group, kept)
+                ep_return += float(r.sum())
+                result.env_steps += 1
+                result.simulated_steps += step.simulated_steps
+                if result.env_steps > cfg.learning_starts and result.env_steps % cfg.train_every == 0:
+                    losses.append(learner.update(buffer.sample(cfg.batch_size)))
+                obs, feats = obs2, feats2
+            m = floor.metrics()
+            row = {
+                "episode": ep + 1,
+                "env_steps": result.env_steps,
+                "simulated_steps": result.simulated_steps,
+                "updates": learner.updates,
+                "wall_s": round(time.perf_counter() - t0, 3),
+                "epsilon": round(eps, 4),
+                "group": group + 1,
+                "train_return": round(ep_return, 5),
+                "train_recirculation_rate": round(m.recirculation_rate, 6),
+                "train_throughput": m.throughput,
+                "loss": round(float(np.mean(losses)), 6) if losses else "",
+                "eval_mean_recirculation_rate": "",
+                "eval_worst_recirculation_rate": "",
+            }
+            if eval_groups and eval_every and ((ep + 1) % eval_every == 0 or ep + 1 == cfg.episodes):
+                eval_t = time.perf_counter()
+                res = evaluate(floor, VDNPolicy(net, fcfg), eval_groups, 1, [VALIDATION_SEED], scenario.groups.labels)
+                s = summarise(res)
+                row["eval_mean_recirculation_rate"] = round(s["mean"], 6)
+                row["eval_worst_recirculation_rate"] = round(s["worst"], 6)
+                score = s["worst"] if cfg.select == "worst" else s["mean"]
+                if cfg.select != "final" and score < best_score:
+                    best_score, best_state, best_episode = score, copy.deepcopy(net.state_dict()), ep + 1
+                net.train()
+                t0 += time.perf_counter() - eval_t  # evaluation is not training time
+                row["wall_s"] = round(time.perf_counter() - t0, 3)
+            result.curves.append(row)
+            if writer is not None:
+                writer.writerow(row)
+                fh.flush()
+            bar.set_postfix(ret=f"{ep_return:.2f}", recirc=f"{100 * m.recirculation_rate:.1f}%")
+    finally:
+        if fh is not None:
+            fh.close()
+    result.wall_s = time.perf_counter() - t0
+    result.updates = learner.updates
+    if best_state is not None:
+        net.load_state_dict(best_state)
+    result.selected_episode = best_episode if best_state is not None else cfg.episodes
+    net.eval()
+    return result
