@@ -91,8 +91,7 @@ class ExhaustiveGroups(GroupSelector):
     name = "exhaustive"
 
     def __init__(self, worst_case: str, gamma: float, reward_scale: float, value_fn: Callable | None):
-        if worst_case == "return" and value_fn is None:
-            raise ValueError("exhaustive selection of the worst return needs a value function")
+        """``value_fn(features, budgets)``: max feasible joint Q of next states; the trainer binds its target net."""
         self.worst_case = worst_case
         self.gamma = gamma
         self.reward_scale = reward_scale
@@ -102,6 +101,8 @@ class ExhaustiveGroups(GroupSelector):
         batched = floor.step_all_groups(actions)
         score = batched.outcome.rewards.sum(axis=1) * self.reward_scale
         if self.worst_case == "return" and batched.state.step < floor.cfg.n_steps:
+            if self.value_fn is None:
+                raise RuntimeError("exhaustive selection of the worst return needs a value function")
             feats = state_features(floor.dyn, batched.state)
             budgets = floor.cfg.n_chutes - batched.state.chutes.sum(axis=1)
             score = score + self.gamma * self.value_fn(feats, budgets)

@@ -152,7 +152,7 @@ def train_vdn(
                 row["eval_mean_recirculation_rate"] = round(s["mean"], 6)
                 row["eval_worst_recirculation_rate"] = round(s["worst"], 6)
                 score = s["worst"] if cfg.select == "worst" else s["mean"]
-                if cfg.select != "final" and score < best_score:
+                if cfg.select in ("mean", "worst") and score < best_score:
                     best_score, best_state, best_episode = score, copy.deepcopy(net.state_dict()), ep + 1
                 net.train()
                 t0 += time.perf_counter() - eval_t  # evaluation is not training time

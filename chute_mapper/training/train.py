@@ -93,6 +93,8 @@ def _summary(scenario: Scenario, net, days: int) -> dict:
 
 def _vdn_run(scenario, cfg, selector, seed, out: Path, command, name, algo, selection, train_groups, eval_groups, summary_days, progress, extra=None) -> TrainRun:
     out.mkdir(parents=True, exist_ok=True)
+    if cfg.select == "auto":  # each method keeps the checkpoint that is best on its own objective
+        cfg = cfg.with_overrides(select="worst" if algo == "drmarl" else "mean")
     res = train_vdn(scenario, cfg, selector, seed, eval_groups=eval_groups, curves_csv=out / "curves.csv", label=name, progress=progress)
     manifest = _base_manifest(scenario, cfg, seed, command, "vdn", name)
     manifest["algo"] = algo

@@ -1,8 +1,9 @@
-# Training settings for the simplified floor (Section 5.1: 300 episodes).
+# Training settings for the simplified floor (Section 5.1: 300 episodes). Why each is what it is is in
+# docs/results.md ("How the learners were set up").
 episodes: 300
 gamma: 0.99
 lr: 0.001
-batch_size: 64
+batch_size: 256
 buffer_size: 20000
 learning_starts: 100
 train_every: 1
@@ -11,11 +12,15 @@ eps_start: 1.0
 eps_end: 0.05
 eps_fraction: 0.5
 exploration: uniform_joint
+td: joint
+double_q: true
 embed_dim: 8
 hidden: [64, 64]
 worst_case: reward
+eval_every: 10
+select: auto
 cb:
-  episodes: 100
+  episodes: 300
   lr: 0.001
   batch_size: 64
   eps_start: 1.0
