@@ -1,0 +1,108 @@
+"""Recorded days: what a bag says about each simulated day, read without ROS.
+
+A day is complete when the bag holds its floor info, one induction and one outcome table for every step,
+and its day metrics; states and assignments are read when present. This is what closed-loop replay and
+offline training work from.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sim_node.config import ScenarioConfig
+
+from . import topics as T
+from .bagfile import BagError, messages
+
+
+@dataclass
+class RecordedDay:
+    bag: Path
+    day: int
+    date: dt.date
+    group: int | None  # 1-based, as the simulator reported it
+    scenario: ScenarioConfig
+    arrivals: np.ndarray  # (T, D)
+    applied: np.ndarray  # (T, D) new chutes applied (the mapper's or the fallback's)
+    fallback: np.ndarray  # (T,) bool
+    recirculated: np.ndarray  # (T, D)
+    released: np.ndarray  # (T, D) bool: the destination's chutes were released at the end of the step
+    states: dict[int, dict[str, np.ndarray]] = field(default_factory=dict)  # step -> state table
+    assignments: dict[int, np.ndarray] = field(default_factory=dict)  # step -> mapper's new chutes
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+
+def read_days(bag: str | Path) -> list[RecordedDay]:
+    """Every complete day in a bag; a bag without one raises BagError naming it."""
+    bag = Path(bag)
+    info = None
+    induction: dict[int, dict[int, np.ndarray]] = defaultdict(dict)
+    outcome: dict[int, dict[int, dict]] = defaultdict(dict)
+    states: dict[int, dict[int, dict]] = defaultdict(dict)
+    assign: dict[int, dict[int, np.ndarray]] = defaultdict(dict)
+    metrics: dict[int, dict] = {}
+    try:
+        for topic, _, _, msg in messages(bag, [T.FLOOR_INFO, T.FLOOR_INDUCTION, T.FLOOR_OUTCOME, T.FLOOR_STATE, T.ASSIGNMENT, T.DAY_METRICS]):
+            if topic == T.FLOOR_INFO:
+                info = info or T.parse_floor_info(msg.data)
+                continue
+            if topic == T.DAY_METRICS:
+                m = T.parse_day_metrics(msg)
+                metrics[int(m["day"])] = m
+                continue
+            table = T.parse_table(msg)
+            step, day = T.step_day(table)
+            if topic == T.FLOOR_INDUCTION:
+                induction[day][step] = table["arrived"]
+            elif topic == T.FLOOR_OUTCOME:
+                outcome[day][step] = table
+            elif topic == T.FLOOR_STATE:
+                states[day][step] = table
+            else:
+                assign[day][step] = table["new_chutes"]
+    except T.TopicError as exc:
+        raise BagError(f"{bag}: a message breaks the topic contract ({exc})") from None
+    if info is None:
+        raise BagError(f"{bag}: no /floor/info message, so the floor it recorded is unknown")
+    scenario = T.scenario_from_info(info)
+    n_steps, D = scenario.floor.n_steps, scenario.floor.n_destinations
+    days = []
+    for day in sorted(metrics):
+        ind, out = induction.get(day, {}), outcome.get(day, {})
+        if len(ind) != n_steps or len(out) != n_steps:
+            continue  # an incomplete day (the recording started or stopped inside it)
+        arrivals = np.stack([ind[t] for t in range(n_steps)]).astype(np.int64)
+        if arrivals.shape != (n_steps, D):
+            raise BagError(f"{bag}: day {day} has arrivals shaped {arrivals.shape}, the floor is {(n_steps, D)}")
+        m = metrics[day]
+        days.append(RecordedDay(
+            bag=bag, day=day, date=dt.date.fromisoformat(str(m["date"])), group=int(m["group"]) if "group" in m else None,
+            scenario=scenario, arrivals=arrivals,
+            applied=np.stack([out[t]["new_chutes"] for t in range(n_steps)]).astype(np.int64),
+            fallback=np.array([bool(out[t]["fallback"][0]) for t in range(n_steps)]),
+            recirculated=np.stack([out[t]["recirculated"] for t in range(n_steps)]).astype(np.int64),
+            released=np.stack([out[t]["released"] for t in range(n_steps)]).astype(bool),
+            states=dict(states.get(day, {})), assignments=dict(assign.get(day, {})), metrics=m,
+        ))
+    if not days:
+        raise BagError(f"{bag}: no complete recorded day (each needs all {n_steps} steps and its day metrics)")
+    return days
+
+
+def find_bags(path: str | Path) -> list[Path]:
+    """A bag directory, or a directory whose subdirectories (any depth) are bags."""
+    path = Path(path)
+    if (path / "metadata.yaml").is_file() or any(path.glob("*.mcap")):
+        return [path]
+    if not path.is_dir():
+        raise BagError(f"{path}: no such directory")
+    bags = sorted({p.parent for p in path.rglob("*.mcap")})
+    if not bags:
+        raise BagError(f"{path}: no bags (directories with an .mcap file) in it")
+    return bags

@@ -1,0 +1,260 @@
+"""The topic contract between the simulator, the mapper and the recorder (documented in docs/topics.md).
+
+Only common_interfaces types. Per-destination tables are ``std_msgs/Int32MultiArray`` with two dimensions,
+``field`` x ``destination``; the field dimension's label lists the field names (``field:step,day,...``),
+so a message says what each number is, and every table starts with the ``step`` and ``day`` it belongs to.
+The assignment carries the (day, step) it answers, so the simulator can detect and ignore stale or
+duplicated answers.
+
+Parsing works on any object with the std_msgs attribute names (rclpy messages, or messages decoded by
+rosbags from a bag), so replay and offline training do not need a ROS installation.
+"""
+
+from __future__ import annotations
+
+import array
+import datetime as dt
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import yaml
+
+from sim_node.config import FloorConfig, ScenarioConfig, from_mapping
+from sim_node.floor import DayMetrics, FloorObservation
+
+# topic -> message type
+CLOCK = "/clock"
+FLOOR_INFO = "/floor/info"
+FLOOR_STATE = "/floor/state"
+FLOOR_INDUCTION = "/floor/induction"
+FLOOR_OUTCOME = "/floor/outcome"
+DAY_METRICS = "/floor/day_metrics"
+ASSIGNMENT = "/chute_assignment"
+MAPPER_LATENCY = "/mapper/latency"
+MAPPER_INFO = "/mapper/info"
+START_DAY_SERVICE = "/sim/start_day"
+
+TYPES = {
+    CLOCK: "rosgraph_msgs/msg/Clock",
+    FLOOR_INFO: "std_msgs/msg/String",
+    FLOOR_STATE: "std_msgs/msg/Int32MultiArray",
+    FLOOR_INDUCTION: "std_msgs/msg/Int32MultiArray",
+    FLOOR_OUTCOME: "std_msgs/msg/Int32MultiArray",
+    DAY_METRICS: "diagnostic_msgs/msg/DiagnosticArray",
+    ASSIGNMENT: "std_msgs/msg/Int32MultiArray",
+    MAPPER_LATENCY: "std_msgs/msg/Float64MultiArray",
+    MAPPER_INFO: "std_msgs/msg/String",
+}
+LATCHED = {FLOOR_INFO, MAPPER_INFO, DAY_METRICS}  # transient local: late joiners get the last ones
+RECORDED = (CLOCK, FLOOR_INFO, FLOOR_STATE, FLOOR_INDUCTION, FLOOR_OUTCOME, DAY_METRICS, ASSIGNMENT, MAPPER_LATENCY, MAPPER_INFO)
+
+STATE_FIELDS = (
+    "step", "day", "chutes_available", "chutes_assigned", "recirculated_total", "recirculated_last",
+    "vehicle_load", "steps_to_departure", "closed",
+)
+ASSIGNMENT_FIELDS = ("step", "day", "new_chutes")
+INDUCTION_FIELDS = ("step", "day", "arrived")
+OUTCOME_FIELDS = ("step", "day", "new_chutes", "fallback", "inducted", "sorted", "recirculated", "released")
+LATENCY_FIELDS = ("step", "day", "latency_ms", "qnet_ms", "solve_ms")
+FIELD_PREFIX = "field:"
+INFO_FORMAT = "chute_mapper.floor_info/1"
+DAY_START_HOUR = 6  # the simulated floor opens at 06:00 (UTC) of the day's date
+
+
+class TopicError(ValueError):
+    """A message does not follow the topic contract; the message says what is wrong."""
+
+
+# ---------------------------------------------------------------------------------------------- QoS
+STEP_DEPTH = 200  # per-step topics: a reader (the recorder) may fall this many messages behind without a loss
+RECORDER_DEPTH = 2000
+
+
+def qos(topic: str, depth: int | None = None):
+    """rclpy QoS profile of a topic (reliable, keep last; transient local for the latched ones).
+
+    ``depth`` overrides the history depth (the recorder keeps a deeper queue than the nodes)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    if topic in LATCHED:
+        d = depth or (100 if topic == DAY_METRICS else 1)
+        return QoSProfile(depth=d, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    return QoSProfile(depth=depth or STEP_DEPTH, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def bag_qos(topic: str) -> dict:
+    """The same profile in rosbag2's metadata layout."""
+    from .bagfile import qos_profile
+
+    if topic in LATCHED:
+        return qos_profile(durability="transient_local", depth=100 if topic == DAY_METRICS else 1)
+    return qos_profile(depth=STEP_DEPTH)
+
+
+def message_class(type_name: str):
+    """'std_msgs/msg/Int32MultiArray' -> the rclpy message class."""
+    import importlib
+
+    pkg, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+# ---------------------------------------------------------------------------------------------- time
+def day_start_ns(date: dt.date) -> int:
+    t = dt.datetime(date.year, date.month, date.day, DAY_START_HOUR, tzinfo=dt.timezone.utc)
+    return int(t.timestamp()) * 1_000_000_000
+
+
+def step_time_ns(date: dt.date, step: int, step_minutes: float) -> int:
+    return day_start_ns(date) + int(round(step * step_minutes * 60 * 1e9))
+
+
+def clock_msg(t_ns: int):
+    from rosgraph_msgs.msg import Clock
+
+    m = Clock()
+    m.clock.sec, m.clock.nanosec = divmod(int(t_ns), 1_000_000_000)
+    return m
+
+
+def clock_ns(msg) -> int:
+    return int(msg.clock.sec) * 1_000_000_000 + int(msg.clock.nanosec)
+
+
+# ---------------------------------------------------------------------------------------------- tables
+def table_msg(fields: Sequence[str], columns: Mapping[str, Any], n: int, float64: bool = False):
+    """A field x destination MultiArray; scalars in ``columns`` fill their whole row."""
+    from std_msgs.msg import Float64MultiArray, Int32MultiArray, MultiArrayDimension
+
+    msg = Float64MultiArray() if float64 else Int32MultiArray()
+    F = len(fields)
+    rows = np.empty((F, n), dtype=np.float64 if float64 else np.int32)
+    for i, name in enumerate(fields):
+        rows[i] = columns[name]
+    msg.layout.dim = [
+        MultiArrayDimension(label=FIELD_PREFIX + ",".join(fields), size=F, stride=F * n),
+        MultiArrayDimension(label="destination", size=n, stride=n),
+    ]
+    msg.layout.data_offset = 0
+    msg.data = array.array("d" if float64 else "i", rows.tobytes())
+    return msg
+
+
+def parse_table(msg, expected: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+    """field name -> (n,) array. Checks the layout; with ``expected``, that those fields are present."""
+    dims = list(msg.layout.dim)
+    if len(dims) != 2 or not dims[0].label.startswith(FIELD_PREFIX):
+        raise TopicError(f"not a field x destination table: layout dims {[d.label for d in dims]}")
+    names = dims[0].label[len(FIELD_PREFIX):].split(",")
+    F, n = int(dims[0].size), int(dims[1].size)
+    if len(names) != F:
+        raise TopicError(f"the field label names {len(names)} fields but the dimension has size {F}")
+    data = np.asarray(msg.data)
+    if data.size != F * n + int(msg.layout.data_offset):
+        raise TopicError(f"table holds {data.size} numbers, its layout says {F} x {n}")
+    rows = data[int(msg.layout.data_offset):].reshape(F, n)
+    out = {name: rows[i] for i, name in enumerate(names)}
+    if expected is not None:
+        missing = [f for f in expected if f not in out]
+        if missing:
+            raise TopicError(f"table lacks field(s) {missing}; it has {names}")
+    return out
+
+
+def step_day(table: Mapping[str, np.ndarray]) -> tuple[int, int]:
+    return int(table["step"][0]), int(table["day"][0])
+
+
+# ---------------------------------------------------------------------------------------------- floor state
+def state_msg(obs: FloorObservation, day: int):
+    cols = {
+        "step": obs.step, "day": day, "chutes_available": obs.budget, "chutes_assigned": obs.chutes_assigned,
+        "recirculated_total": obs.recirculated_total, "recirculated_last": obs.recirculated_last,
+        "vehicle_load": obs.vehicle_load, "steps_to_departure": obs.steps_to_departure, "closed": obs.closed.astype(np.int32),
+    }
+    return table_msg(STATE_FIELDS, cols, obs.cfg.n_destinations)
+
+
+def observation_from_table(table: Mapping[str, np.ndarray], cfg: FloorConfig) -> FloorObservation:
+    n = len(table["step"])
+    if n != cfg.n_destinations:
+        raise TopicError(f"floor state has {n} destinations, the floor info says {cfg.n_destinations}")
+    return FloorObservation(
+        cfg=cfg,
+        step=int(table["step"][0]),
+        budget=int(table["chutes_available"][0]),
+        chutes_assigned=table["chutes_assigned"].astype(np.int64),
+        recirculated_total=table["recirculated_total"].astype(np.int64),
+        recirculated_last=table["recirculated_last"].astype(np.int64),
+        vehicle_load=table["vehicle_load"].astype(np.int64),
+        steps_to_departure=table["steps_to_departure"].astype(np.int64),
+        closed=table["closed"].astype(bool),
+    )
+
+
+# ---------------------------------------------------------------------------------------------- floor info
+def floor_info_text(scenario: ScenarioConfig, features: Sequence[str], groups: Sequence[str], sim: Mapping[str, Any]) -> str:
+    return yaml.safe_dump(
+        {
+            "format": INFO_FORMAT,
+            "scenario": {"name": scenario.name, "digest": scenario.digest(), "config": scenario.to_dict()},
+            "observation": list(features),
+            "groups": list(groups),
+            "sim": dict(sim),
+        },
+        sort_keys=False,
+    )
+
+
+def parse_floor_info(text: str) -> dict[str, Any]:
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise TopicError(f"floor info is not YAML ({exc})") from None
+    if not isinstance(data, dict) or data.get("format") != INFO_FORMAT:
+        raise TopicError(f"floor info format is {data.get('format') if isinstance(data, dict) else None!r}, expected {INFO_FORMAT!r}")
+    return data
+
+
+def scenario_from_info(info: Mapping[str, Any]) -> ScenarioConfig:
+    return from_mapping(ScenarioConfig, {**info["scenario"]["config"], "source": "/floor/info"}, "/floor/info")
+
+
+# ---------------------------------------------------------------------------------------------- metrics
+def day_metrics_msg(metrics: DayMetrics, extra: Mapping[str, Any], stamp_ns: int, scenario_name: str):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    arr = DiagnosticArray()
+    arr.header.stamp.sec, arr.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    st = DiagnosticStatus()
+    st.level = DiagnosticStatus.OK
+    st.name = "chute_mapper/day_metrics"
+    st.hardware_id = scenario_name
+    st.message = f"day {extra.get('day')} ({extra.get('date')}) finished"
+    values = {**{k: v for k, v in extra.items()}, **metrics.to_dict()}
+    st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    arr.status = [st]
+    return arr
+
+
+METRIC_TYPES = {f: int for f in ("arrived", "throughput", "recirculation_amount", "missed_departure", "unsorted_end", "chutes_assigned", "chute_releases", "fallback_steps", "day", "group", "seed", "stale_assignments", "duplicate_assignments", "infeasible_assignments", "missing_assignments")}
+METRIC_TYPES.update({f: float for f in ("recirculation_rate", "total_reward", "round_trip_p50_ms", "round_trip_p99_ms")})
+
+
+def parse_day_metrics(msg) -> dict[str, Any]:
+    if not msg.status:
+        raise TopicError("day metrics message has no status")
+    out: dict[str, Any] = {}
+    for kv in msg.status[0].values:
+        conv = METRIC_TYPES.get(kv.key, str)
+        try:
+            out[kv.key] = conv(kv.value) if conv is not int else int(float(kv.value))
+        except ValueError:
+            out[kv.key] = kv.value
+    return out
+
+
+def metrics_from_dict(d: Mapping[str, Any]) -> DayMetrics:
+    from dataclasses import fields
+
+    return DayMetrics(**{f.name: d[f.name] for f in fields(DayMetrics)})
