@@ -33,6 +33,9 @@ setup(
     entry_points={
         "console_scripts": [
             "chute-mapper = chute_mapper.cli:main",
+            "sim_node = sim_node.node:main",
+            "mapper_node = chute_mapper.mapper_node:main",
+            "recorder = chute_mapper.recorder_node:main",
         ],
     },
 )

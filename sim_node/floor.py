@@ -387,6 +387,7 @@ class FloorSnapshot:
     state: FloorState
     noise: DayNoise | None
     seed: object
+    recorded: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -414,6 +415,7 @@ class Floor:
         self._all_groups.setflags(write=False)
         self.state: FloorState | None = None
         self.noise: DayNoise | None = None
+        self.recorded: np.ndarray | None = None  # (T, D) arrivals of a recorded day, when replaying one
         self.seed: object = None
 
     # -------------------------------------------------------------- day control
@@ -422,7 +424,27 @@ class Floor:
         self._check_group(group)
         self.seed = seed
         self.noise = DayNoise.draw(np.random.default_rng(seed), self.groups.mode, self.groups.volume, self.cfg.n_steps)
+        self.recorded = None
         self.state = FloorState.initial(self.cfg.n_destinations, [group])
+        return self.observe()
+
+    def reset_recorded(self, arrivals, label: str = "recorded day") -> FloorObservation:
+        """Start a day whose new packages are given: (steps, destinations) counts of a recorded day.
+
+        Used to replay a recorded or historical day exactly (closed-loop replay, history days). There is
+        no group to switch to, so the batched and group-override steps are not available.
+        """
+        x = np.asarray(arrivals)
+        want = (self.cfg.n_steps, self.cfg.n_destinations)
+        if x.shape != want:
+            raise ValueError(f"{label}: arrivals are shaped {x.shape}, the floor needs (steps, destinations) = {want}")
+        if x.dtype.kind not in "iu" or np.any(x < 0):
+            raise ValueError(f"{label}: arrivals must be non-negative integers")
+        self.seed = label
+        self.noise = None
+        self.recorded = x.astype(INT)
+        self.recorded.setflags(write=False)
+        self.state = FloorState.initial(self.cfg.n_destinations, [0])
         return self.observe()
 
     @property
@@ -457,8 +479,13 @@ class Floor:
         st = self._require()
         self._check_running(st)
         a = validate_actions(actions, self.budget(), st.step, self.cfg)[None]
-        use = st if group is None else replace(st, groups=np.asarray([self._check_group(group)], dtype=INT))
-        x = draw_arrivals(self.noise, self.groups.edges[use.groups, st.step])
+        if self.recorded is not None:
+            if group is not None:
+                raise ValueError("a recorded day has fixed arrivals: it cannot be stepped under another group")
+            use, x = st, self.recorded[st.step][None]
+        else:
+            use = st if group is None else replace(st, groups=np.asarray([self._check_group(group)], dtype=INT))
+            x = draw_arrivals(self.noise, self.groups.edges[use.groups, st.step])
         new, out = advance(self.dyn, use, a, x)
         new.groups = st.groups.copy()
         self.state = new
@@ -468,6 +495,8 @@ class Floor:
         """What this (state, action) gives one step later under each group; the floor is not changed."""
         st = self._require()
         self._check_running(st)
+        if self.recorded is not None:
+            raise ValueError("a recorded day has fixed arrivals: there is nothing to compare across groups")
         a = validate_actions(actions, self.budget(), st.step, self.cfg)
         if groups is None:
             g = self._all_groups
@@ -496,12 +525,13 @@ class Floor:
         self.state = new
 
     def snapshot(self) -> FloorSnapshot:
-        return FloorSnapshot(self._require().copy(), self.noise, self.seed)
+        return FloorSnapshot(self._require().copy(), self.noise, self.seed, self.recorded)
 
     def restore(self, snap: FloorSnapshot) -> None:
         self.state = snap.state.copy()
         self.noise = snap.noise
         self.seed = snap.seed
+        self.recorded = snap.recorded
 
     def conservation_error(self) -> int:
         """arrived - (sorted + in buffers + recirculated off the floor + missed the day); 0 when conserved."""

@@ -321,3 +321,27 @@ def test_batched_features_equal_each_copys_observation(large_scale):
         floor.restore(snap)
         floor.commit(batched, g)
         np.testing.assert_array_equal(feats[g], floor.observe().features())
+
+
+def test_a_recorded_day_replays_exactly(large_scale):
+    floor = large_scale.floor()
+    floor.reset(4, 6)
+    pol = ReactivePolicy(large_scale.config.floor)
+    actions = _policy_actions(floor, pol)
+    arrivals = floor.state.arrived  # cumulative; rebuild per step below
+    m1 = floor.metrics()
+    floor.reset(4, 6)
+    per_step = []
+    for a in actions:
+        per_step.append(floor.step(a).arrivals)
+    rec = np.stack(per_step)
+    assert rec.sum() == arrivals.sum()
+    floor.reset_recorded(rec)
+    for a in actions:
+        floor.step(a)
+    assert floor.metrics() == m1
+    with pytest.raises(ValueError, match="shaped"):
+        floor.reset_recorded(rec[:-1])
+    floor.reset_recorded(rec)
+    with pytest.raises(ValueError, match="recorded day"):
+        floor.step_all_groups(actions[0])

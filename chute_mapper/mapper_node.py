@@ -1,0 +1,153 @@
+"""``mapper_node``: the trained DRMARL policy on the topic contract.
+
+A thin adapter: it learns the floor from ``/floor/info`` (latched), loads the model (``model``: a model
+directory, or ``default``: the shipped model for the floor's scenario) and refuses to start, with a
+message naming both sides, if the model does not fit that floor. Then, for every ``/floor/state``, it
+computes Q' for every destination, solves the integer program (``solver``: ``dp`` or ``ortools``) and
+publishes the assignment for that (day, step) and its decision latency.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+import torch
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import String
+
+from . import topics as T
+from .allocation import allocate
+from .model_io import ModelError, check_fits, load_model
+from sim_node.config import ConfigError
+
+PARAMS = {"model": "default", "solver": "dp", "torch_threads": 1}
+
+
+def resolve_model(spec: str, scenario_name: str) -> Path:
+    if spec != "default":
+        return Path(spec)
+    from importlib import resources
+
+    return Path(str(resources.files("chute_mapper") / "models" / scenario_name))
+
+
+class MapperNode(Node):
+    def __init__(self):
+        super().__init__("chute_mapper")
+        for k, v in PARAMS.items():
+            self.declare_parameter(k, v)
+        self.p = {k: self.get_parameter(k).value for k in PARAMS}
+        if self.p["solver"] not in ("dp", "ortools"):
+            raise ConfigError(f"parameter solver must be dp or ortools, got {self.p['solver']!r}")
+        torch.set_num_threads(int(self.p["torch_threads"]))
+        self.cfg = None
+        self.net = None
+        self.fatal: str | None = None
+        self.decisions = 0
+        self.pub_assign = self.create_publisher(T.message_class(T.TYPES[T.ASSIGNMENT]), T.ASSIGNMENT, T.qos(T.ASSIGNMENT))
+        self.pub_latency = self.create_publisher(T.message_class(T.TYPES[T.MAPPER_LATENCY]), T.MAPPER_LATENCY, T.qos(T.MAPPER_LATENCY))
+        self.pub_info = self.create_publisher(String, T.MAPPER_INFO, T.qos(T.MAPPER_INFO))
+        self.create_subscription(String, T.FLOOR_INFO, self.on_info, T.qos(T.FLOOR_INFO))
+        self.create_subscription(T.message_class(T.TYPES[T.FLOOR_STATE]), T.FLOOR_STATE, self.on_state, T.qos(T.FLOOR_STATE))
+
+    @property
+    def ready(self) -> bool:
+        return self.net is not None
+
+    def on_info(self, msg: String) -> None:
+        try:
+            info = T.parse_floor_info(msg.data)
+            scenario = T.scenario_from_info(info)
+            path = resolve_model(self.p["model"], scenario.name)
+            model = load_model(path)
+            if model.manifest["kind"] != "vdn":
+                raise ModelError(f"{path} is a '{model.manifest['kind']}' model; the mapper needs a chute-mapping (vdn) policy")
+            check_fits(model.manifest, scenario.floor, str(path))
+        except (T.TopicError, ConfigError, ModelError) as exc:
+            self.fatal = str(exc)
+            return
+        self.cfg, self.net = scenario.floor, model.net
+        mdigest = model.manifest.get("scenario", {}).get("digest")
+        if mdigest and mdigest != scenario.digest():
+            self.get_logger().warning(
+                f"model {path} was trained on scenario '{model.manifest['scenario'].get('name')}' digest {mdigest}; "
+                f"this floor is '{scenario.name}' digest {scenario.digest()} (same shape, other parameters)"
+            )
+        summary = {"model": str(path), "name": model.manifest.get("name"), "algo": model.manifest.get("algo"),
+                   "group_selection": model.manifest.get("group_selection"), "solver": self.p["solver"], "scenario": scenario.name}
+        import yaml
+
+        self.pub_info.publish(String(data=yaml.safe_dump(summary, sort_keys=False)))
+        self.get_logger().info(f"serving {path} ({summary['name']}) on '{scenario.name}' with the {self.p['solver']} solver")
+
+    @torch.no_grad()
+    def on_state(self, msg) -> None:
+        t0 = time.perf_counter()
+        if not self.ready:
+            return
+        try:
+            table = T.parse_table(msg, T.STATE_FIELDS)
+            obs = T.observation_from_table(table, self.cfg)
+        except T.TopicError as exc:
+            self.get_logger().error(f"ignoring a floor state that breaks the contract: {exc}")
+            return
+        step, day = T.step_day(table)
+        t1 = time.perf_counter()
+        q = self.net(torch.from_numpy(obs.features())[None])[0].double().numpy()
+        t2 = time.perf_counter()
+        action = allocate(q, obs.budget, self.p["solver"])
+        t3 = time.perf_counter()
+        self.pub_assign.publish(T.table_msg(T.ASSIGNMENT_FIELDS, {"step": step, "day": day, "new_chutes": action}, self.cfg.n_destinations))
+        t4 = time.perf_counter()
+        self.decisions += 1
+        lat = {"step": step, "day": day, "latency_ms": 1e3 * (t4 - t0), "qnet_ms": 1e3 * (t2 - t1), "solve_ms": 1e3 * (t3 - t2)}
+        self.pub_latency.publish(T.table_msg(T.LATENCY_FIELDS, lat, 1, float64=True))
+
+
+class _Flag:
+    def __init__(self):
+        self.value = False
+
+    def set(self, *_):
+        self.value = True
+
+
+STOP = _Flag()
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, STOP.set)
+    signal.signal(signal.SIGTERM, STOP.set)
+    node = None
+    try:
+        try:
+            node = MapperNode()
+        except ConfigError as exc:
+            print(f"mapper_node: error: {exc}", file=sys.stderr, flush=True)
+            return 2
+        announced = False
+        while not STOP.value:
+            rclpy.spin_once(node, timeout_sec=0.1)
+            if node.fatal:
+                node.get_logger().error(f"refusing to start: {node.fatal}")
+                print(f"mapper_node: error: {node.fatal}", file=sys.stderr, flush=True)
+                return 3
+            if node.ready and not announced:
+                print("READY mapper_node", flush=True)
+                announced = True
+        return 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,112 @@
+"""``recorder``: writes the floor topics to a rosbag2-compatible MCAP bag directory.
+
+Messages arrive serialised (raw subscriptions) and are written as they are; log times are simulated time
+(the latest ``/clock``; messages heard before the first clock get its time). The bag is flushed about
+once a second, so a killed recorder loses at most about a second; SIGINT/SIGTERM close it properly
+(``metadata.yaml`` and the MCAP summary).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import signal
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
+
+from . import topics as T
+from .bagfile import BagError, BagWriter
+
+PARAMS = {"output": "", "topics": list(T.RECORDED), "flush_period_s": 1.0}
+
+
+class RecorderNode(Node):
+    def __init__(self):
+        super().__init__("recorder")
+        for k, v in PARAMS.items():
+            self.declare_parameter(k, v)
+        out = self.get_parameter("output").value or f"bags/recording_{dt.datetime.now().strftime('%Y%m%d_%H%M%S')}"
+        self.topics = list(self.get_parameter("topics").value)
+        unknown = [t for t in self.topics if t not in T.TYPES]
+        if unknown:
+            raise BagError(f"parameter topics: {unknown} are not in the topic contract ({', '.join(T.TYPES)})")
+        self.writer = BagWriter(out)
+        for t in self.topics:
+            self.writer.add_topic(t, T.TYPES[t], T.bag_qos(t))
+        self.sim_ns: int | None = None
+        self.pending: list[tuple[str, bytes]] = []
+        self.received = {t: 0 for t in self.topics}
+        for t in self.topics:
+            depth = None if t in T.LATCHED else T.RECORDER_DEPTH
+            self.create_subscription(T.message_class(T.TYPES[t]), t, self._callback(t), T.qos(t, depth), raw=True)
+        self.create_timer(float(self.get_parameter("flush_period_s").value), self.writer.flush)
+        self.get_logger().info(f"recording {len(self.topics)} topics to {self.writer.path}")
+
+    def _callback(self, topic: str):
+        def cb(data: bytes) -> None:
+            if topic == T.CLOCK:
+                self.sim_ns = T.clock_ns(deserialize_message(data, Clock))
+                for tp, d in self.pending:
+                    self.writer.write(tp, d, self.sim_ns)
+                self.pending.clear()
+            self.received[topic] += 1
+            if self.sim_ns is None:
+                self.pending.append((topic, data))
+            else:
+                self.writer.write(topic, data, self.sim_ns)
+
+        return cb
+
+    def close(self) -> Path:
+        for tp, d in self.pending:
+            self.writer.write(tp, d, 0)
+        self.pending.clear()
+        return self.writer.close({"recorded_by": "chute_mapper recorder", "closed_at": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")})
+
+
+class _Flag:
+    def __init__(self):
+        self.value = False
+
+    def set(self, *_):
+        self.value = True
+
+
+STOP = _Flag()
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, STOP.set)
+    signal.signal(signal.SIGTERM, STOP.set)
+    node = None
+    try:
+        try:
+            node = RecorderNode()
+        except BagError as exc:
+            print(f"recorder: error: {exc}", file=sys.stderr, flush=True)
+            return 2
+        print(f"READY recorder {node.writer.path}", flush=True)
+        while not STOP.value:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        # take what is already queued before closing
+        end = time.perf_counter() + 0.3
+        while time.perf_counter() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        path = node.close()
+        print(f"recorder: closed {path} ({sum(node.received.values())} messages)", flush=True)
+        return 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
