@@ -102,9 +102,31 @@ def default_model_dir(scenario_name: str) -> Path:
 
 def cmd_train(args: argparse.Namespace) -> int:
     from .training.config import default_train_config, load_train_config
+    from .training.loop import reward_scale
     from .training.train import parse_groups, train
 
-    scenario = _load_scenario(args.scenario)
+    seed_transitions, extra = None, None
+    if args.from_bags:
+        from .bagfile import BagError
+        from .training.offline import load_recorded, transitions
+
+        try:
+            data = load_recorded(args.from_bags, args.grouping, strict=args.strict)
+        except (BagError, ConfigError) as exc:
+            raise UsageError(str(exc)) from None
+        scenario = data.scenario
+        seed_transitions = transitions(data, reward_scale(scenario))
+        extra = {"from_bags": {
+            "path": str(args.from_bags), "bags": [str(b) for b in data.bags], "days": len(data.days),
+            "dates": [d.date.isoformat() for d in data.days], "groups": scenario.groups.labels,
+            "grouping": str(args.grouping) if args.grouping else "week number", "skipped": data.skipped,
+            "seed_transitions": len(seed_transitions),
+        }}
+        print(f"{len(data.days)} recorded days from {len(data.bags)} bag(s) in {len(scenario.groups)} groups "
+              f"({', '.join(scenario.groups.labels)}); {len(seed_transitions)} recorded transitions seed the replay buffer"
+              + (f"; skipped {len(data.skipped)} bag(s)" if data.skipped else ""))
+    else:
+        scenario = _load_scenario(args.scenario)
     try:
         cfg = default_train_config(scenario.name)
         if args.config:
@@ -119,6 +141,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             marl_model=Path(args.marl_model) if args.marl_model else None,
             cb_model=Path(args.cb_model) if args.cb_model else None,
             command=args.command_line, summary_days=args.summary_days, progress=not args.no_progress,
+            seed_transitions=seed_transitions, extra_manifest=extra,
         )
     except (ConfigError, ModelError) as exc:
         raise UsageError(str(exc)) from None
@@ -206,6 +229,46 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bag_info(args: argparse.Namespace) -> int:
+    from .bagfile import BagError, info
+
+    try:
+        i = info(args.bag)
+    except BagError as exc:
+        raise UsageError(str(exc)) from None
+    if args.json:
+        print(json.dumps({
+            "bag": str(i.path), "message_count": i.message_count, "start_ns": i.start_ns, "end_ns": i.end_ns,
+            "topics": [{"name": t.name, "type": t.type_name, "count": t.count} for t in i.topics], "custom_data": i.custom_data,
+        }, indent=2))
+        return 0
+    import datetime as dt
+
+    def when(ns):
+        return dt.datetime.fromtimestamp(ns / 1e9, dt.timezone.utc).isoformat(timespec="seconds")
+
+    print(f"bag        {i.path}")
+    print(f"messages   {i.message_count}")
+    print(f"time range {when(i.start_ns)} .. {when(i.end_ns)} (simulated; {i.duration_s / 3600:.2f} h)")
+    width = max(len(t.name) for t in i.topics) if i.topics else 10
+    for t in i.topics:
+        print(f"  {t.name:<{width}s}  {t.type_name:<38s} {t.count:>8d}")
+    return 0
+
+
+def cmd_bag_recover(args: argparse.Namespace) -> int:
+    from .bagfile import BagError, recover
+
+    try:
+        rep = recover(args.bag, args.out)
+    except BagError as exc:
+        raise UsageError(str(exc)) from None
+    print(f"recovered {rep.messages} messages from {rep.source} into {rep.output} (reading stopped at: {rep.stopped_at})")
+    for t, n in sorted(rep.per_topic.items()):
+        print(f"  {t:<22s} {n:>8d}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="chute-mapper", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -236,6 +299,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--cb-model", help="drmarl with cb: the Q_CB model (default: train MARL and Q_CB first)")
     t.add_argument("--config", help="YAML file of training settings (overrides the scenario's defaults)")
     t.add_argument("--summary-days", type=int, default=2, help="test days per group for the manifest's evaluation")
+    t.add_argument("--from-bags", help="train from recorded days: a bag, or a folder of bags (groups by SAA over them)")
+    t.add_argument("--grouping", help="with --from-bags: YAML file mapping ISO dates to group labels (default: week number)")
+    t.add_argument("--strict", action="store_true", help="with --from-bags: stop at the first bag that cannot be read")
     t.add_argument("--no-progress", action="store_true")
     t.set_defaults(func=cmd_train)
 
@@ -251,6 +317,17 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", help="directory for evaluation.csv and the PNG plots")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_evaluate)
+
+    b = sub.add_parser("bag", help="inspect or repair recorded bags")
+    bs = b.add_subparsers(dest="bag_command", required=True)
+    bi = bs.add_parser("info", help="topics, types, message counts and time range of a bag")
+    bi.add_argument("bag")
+    bi.add_argument("--json", action="store_true")
+    bi.set_defaults(func=cmd_bag_info)
+    br = bs.add_parser("recover", help="rewrite the readable part of a torn recording as a valid bag")
+    br.add_argument("bag")
+    br.add_argument("--out", help="new bag directory (default BAG_recovered)")
+    br.set_defaults(func=cmd_bag_recover)
     return p
 
 

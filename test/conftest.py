@@ -1,11 +1,20 @@
 import os
 import random
+import sys
+import tempfile
+from pathlib import Path
 
 import pytest
 
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
 # DDS stays on loopback, and every test run gets its own domain so concurrent runs never cross.
+DOMAIN = int(os.environ.get("CHUTE_MAPPER_TEST_DOMAIN") or random.SystemRandom().randint(1, 101))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(1, 101)))
+os.environ["ROS_DOMAIN_ID"] = str(DOMAIN)
+os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="chute_mapper_test_ros_log_"))
+os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(ROOT / "launch_scripts" / "fastdds_profile.xml")
 
 
 @pytest.fixture(scope="session")

@@ -70,6 +70,7 @@ def train_vdn(
     curves_csv: Path | None = None,
     label: str = "train",
     progress: bool = True,
+    seed_transitions: list[tuple] | None = None,
 ) -> TrainResult:
     """Train the shared Q' under ``selector``'s groups.
 
@@ -95,6 +96,8 @@ def train_vdn(
         selector.value_fn = learner.target_values
     buffer = ReplayBuffer(cfg.buffer_size, shape.n_agents, shape.n_features, seed=[seed, 3])
     scale = reward_scale(scenario)
+    for tr in seed_transitions or ():
+        buffer.add(*tr)  # recorded days (offline training from bags) fill the buffer before any episode
     total_steps = cfg.episodes * fcfg.n_steps
     decay_steps = max(1, int(cfg.eps_fraction * total_steps))
     result = TrainResult(net, shape)

@@ -91,11 +91,11 @@ def _summary(scenario: Scenario, net, days: int) -> dict:
     }
 
 
-def _vdn_run(scenario, cfg, selector, seed, out: Path, command, name, algo, selection, train_groups, eval_groups, summary_days, progress, extra=None) -> TrainRun:
+def _vdn_run(scenario, cfg, selector, seed, out: Path, command, name, algo, selection, train_groups, eval_groups, summary_days, progress, extra=None, seed_transitions=None) -> TrainRun:
     out.mkdir(parents=True, exist_ok=True)
     if cfg.select == "auto":  # each method keeps the checkpoint that is best on its own objective
         cfg = cfg.with_overrides(select="worst" if algo == "drmarl" else "mean")
-    res = train_vdn(scenario, cfg, selector, seed, eval_groups=eval_groups, curves_csv=out / "curves.csv", label=name, progress=progress)
+    res = train_vdn(scenario, cfg, selector, seed, eval_groups=eval_groups, curves_csv=out / "curves.csv", label=name, progress=progress, seed_transitions=seed_transitions)
     manifest = _base_manifest(scenario, cfg, seed, command, "vdn", name)
     manifest["algo"] = algo
     manifest["group_selection"] = selection
@@ -129,20 +129,25 @@ def train(
     command: str = "",
     summary_days: int = 2,
     progress: bool = True,
+    seed_transitions: list[tuple] | None = None,
+    extra_manifest: dict | None = None,
 ) -> TrainRun:
+    """Train ``algo``; ``seed_transitions`` (recorded days) fill the replay buffer of the VDN trainers first."""
     out = Path(out)
+    st = seed_transitions
     G = len(scenario.groups)
     all_groups = list(range(G))
     groups = list(groups) if groups is not None else all_groups
     if algo == "marl":
-        return _vdn_run(scenario, cfg, EpisodeGroups(groups), seed, out, command, "marl", "marl", None, groups, groups, summary_days, progress)
+        return _vdn_run(scenario, cfg, EpisodeGroups(groups), seed, out, command, "marl", "marl", None, groups, groups, summary_days, progress, extra_manifest, st)
 
     if algo == "group-marl":
         members = {}
         total = 0.0
         for g in groups:
             sub = f"group_{g + 1:02d}"
-            run = _vdn_run(scenario, cfg, EpisodeGroups([g]), seed, out / sub, command, f"marl-group-{g + 1}", "marl", None, [g], [g], 0, progress)
+            own = [tr for tr in st if tr[6] == g] if st else None
+            run = _vdn_run(scenario, cfg, EpisodeGroups([g]), seed, out / sub, command, f"marl-group-{g + 1}", "marl", None, [g], [g], 0, progress, extra_manifest, own)
             members[str(g)] = sub
             total += run.manifest["training"]["wall_s"]
         manifest = _base_manifest(scenario, cfg, seed, command, "group-specific", "group-specific")
@@ -194,7 +199,7 @@ def train(
             selector = RandomGroups(G, seed=[seed, 5])
         else:
             selector = ExhaustiveGroups(cfg.worst_case, cfg.gamma, reward_scale(scenario), None)
-        return _vdn_run(scenario, cfg, selector, seed, out, command, f"drmarl-{group_selection}", "drmarl", group_selection, all_groups, all_groups, summary_days, progress, extra)
+        return _vdn_run(scenario, cfg, selector, seed, out, command, f"drmarl-{group_selection}", "drmarl", group_selection, all_groups, all_groups, summary_days, progress, {**extra, **(extra_manifest or {})}, st)
 
     raise ConfigError(f"unknown algorithm '{algo}' (choose from {', '.join(ALGOS)})")
 

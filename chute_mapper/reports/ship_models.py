@@ -1,0 +1,50 @@
+"""Copy the report's DRMARL (Q_CB) models into the package: what the mapper serves as ``default``.
+
+    .venv/bin/python -m chute_mapper.reports.ship_models --runs runs/report
+
+The shipped manifest keeps the training manifest (command, config, seed, code version, evaluation) and
+adds where it was copied from and the one command that trains it again from nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+from ..model_io import MANIFEST, WEIGHTS, read_manifest
+
+PACKAGE_MODELS = Path(__file__).resolve().parents[1] / "models"
+
+
+def ship(runs: Path, scenario: str, seed: int = 0) -> Path:
+    src = runs / scenario / f"seed_{seed}" / "drmarl_cb"
+    manifest = read_manifest(src)
+    dst = PACKAGE_MODELS / scenario
+    dst.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(src / WEIGHTS, dst / WEIGHTS)
+    cfg = manifest["training"]["config"]
+    manifest["shipped"] = {
+        "copied_from": str(src),
+        "reproduce": f"chute-mapper train --algo drmarl --group-selection cb --scenario {scenario} --seed {seed} "
+                     f"--episodes {cfg['episodes']} --out DIR",
+        "note": "the command trains the MARL exploration policy and Q_CB first (Algorithms 1 and 2), as the report did",
+    }
+    (dst / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
+    return dst
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--runs", default="runs/report")
+    p.add_argument("--scenario", action="append", choices=("simplified", "large_scale"))
+    args = p.parse_args(argv)
+    for sc in args.scenario or ("simplified", "large_scale"):
+        print(f"shipped {ship(Path(args.runs), sc)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,296 @@
+"""Process-level tests: real sim, mapper and recorder processes talking over DDS on this run's own domain."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import DOMAIN, ROOT
+from launch_scripts.processes import NodeProcess, ros_env
+
+PY = sys.executable
+LAUNCHER = ROOT / "launch_scripts" / "sim_and_mapper.py"
+REPLAY = ROOT / "launch_scripts" / "replay.py"
+
+
+@pytest.fixture(scope="module")
+def ros():
+    """An rclpy node of the test process, spun in a background thread."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    rclpy.init()
+    node = rclpy.create_node("test_listener")
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            ex.spin_once(timeout_sec=0.05)
+
+    th = threading.Thread(target=spin, daemon=True)
+    th.start()
+    yield node
+    stop.set()
+    th.join(2)
+    ex.remove_node(node)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def _wait(cond, timeout, what):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return
+        time.sleep(0.02)
+    raise TimeoutError(f"timed out after {timeout} s waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def lockstep_run(tmp_path_factory):
+    """One large-scale lockstep day with the shipped model, recorded: the launcher as a user runs it."""
+    run_dir = tmp_path_factory.mktemp("lockstep")
+    cmd = [PY, str(LAUNCHER), "--scenario", "large_scale", "--group", "21", "--days", "1", "--seed", "3",
+           "--model", "default", "--run-dir", str(run_dir), "--domain", str(DOMAIN), "--json"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=dict(os.environ))
+    assert r.returncode == 0, r.stdout + r.stderr
+    out = json.loads(r.stdout[r.stdout.index("{"):])
+    return out, run_dir
+
+
+def test_a_lockstep_day_over_ros_equals_the_in_process_day(lockstep_run, large_scale):
+    from chute_mapper.cli import default_model_dir
+    from chute_mapper.learned_policy import VDNPolicy
+    from chute_mapper.runner import run_day
+
+    out, _ = lockstep_run
+    ros_day = out["days"][0]
+    pol = VDNPolicy.load(default_model_dir("large_scale"), large_scale.config.floor)
+    local = run_day(large_scale.floor(), pol, group=20, seed=3, day=0).to_dict()
+    assert ros_day["fallback_steps"] == 0 and ros_day["missing_assignments"] == 0
+    for k, v in local.items():
+        assert ros_day[k] == pytest.approx(v), k
+
+
+def test_the_bag_opens_in_rosbags_with_the_published_counts(lockstep_run):
+    from rosbags.highlevel import AnyReader
+
+    _, run_dir = lockstep_run
+    bag = run_dir / "bag"
+    steps = 132
+    want = {"/floor/state": steps, "/chute_assignment": steps, "/floor/induction": steps, "/floor/outcome": steps,
+            "/mapper/latency": steps, "/clock": steps + 1, "/floor/day_metrics": 1, "/floor/info": 1, "/mapper/info": 1}
+    with AnyReader([bag]) as reader:  # an independent reader, decoding from the definitions in the bag
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        decoded = 0
+        for conn, _, raw in reader.messages():
+            reader.deserialize(raw, conn.msgtype)
+            decoded += 1
+    assert counts == want
+    assert decoded == sum(want.values())
+    meta = (bag / "metadata.yaml").read_text()
+    assert "version: 9" in meta and "storage_identifier: mcap" in meta and "type_description_hash: RIHS01_" in meta
+
+
+def test_bag_log_times_are_simulated_time(lockstep_run):
+    from chute_mapper import bagfile
+
+    _, run_dir = lockstep_run
+    info = bagfile.info(run_dir / "bag")
+    assert info.duration_s == pytest.approx(132 * 5 * 60)  # 11 simulated hours
+    import datetime as dt
+
+    start = dt.datetime.fromtimestamp(info.start_ns / 1e9, dt.timezone.utc)
+    assert (start.hour, start.minute) == (6, 0)
+
+
+def test_open_loop_replay_reproduces_every_recorded_assignment(lockstep_run):
+    _, run_dir = lockstep_run
+    r = subprocess.run([PY, str(REPLAY), str(run_dir / "bag"), "--open-loop", "--model", "default", "--domain", str(DOMAIN), "--json", "--run-dir", str(run_dir / "replay")],
+                       capture_output=True, text=True, timeout=300, env=dict(os.environ))
+    assert r.returncode == 0, r.stdout + r.stderr
+    res = json.loads(r.stdout[r.stdout.index("{"):])
+    assert res["compared"] == 132 and res["equal"] == 132 and res["equal_pct"] == 100.0
+
+
+def test_closed_loop_replay_reruns_the_recorded_induction(lockstep_run):
+    _, run_dir = lockstep_run
+    r = subprocess.run([PY, str(REPLAY), str(run_dir / "bag"), "--closed-loop", "--policy", "default", "--json"],
+                       capture_output=True, text=True, timeout=300, env=dict(os.environ))
+    assert r.returncode == 0, r.stdout + r.stderr
+    day = json.loads(r.stdout)["days"][0]
+    for k in ("throughput", "recirculation_amount", "recirculation_rate", "missed_departure"):
+        assert day["replayed"][k] == pytest.approx(day["recorded"][k]), k  # same policy, same induction
+    r = subprocess.run([PY, str(REPLAY), str(run_dir / "bag"), "--closed-loop", "--policy", "reactive", "--json"],
+                       capture_output=True, text=True, timeout=300, env=dict(os.environ))
+    day = json.loads(r.stdout)["days"][0]
+    assert day["replayed"]["arrived"] == day["recorded"]["arrived"]  # the counterfactual sees the same packages
+
+
+def _start(name, exe, params, env, run_dir):
+    return NodeProcess.node(name, exe, params, env, run_dir)
+
+
+def test_killing_the_mapper_mid_day_falls_back_and_a_restarted_mapper_is_used_again(ros, tmp_path):
+    from chute_mapper import topics as T
+    from std_srvs.srv import Trigger
+
+    env = ros_env(DOMAIN, tmp_path / "ros_log")
+    outcomes, metrics = [], []
+    s1 = ros.create_subscription(T.message_class(T.TYPES[T.FLOOR_OUTCOME]), T.FLOOR_OUTCOME, lambda m: outcomes.append(T.parse_table(m)), T.qos(T.FLOOR_OUTCOME))
+    s2 = ros.create_subscription(T.message_class(T.TYPES[T.DAY_METRICS]), T.DAY_METRICS, lambda m: metrics.append(T.parse_day_metrics(m)), T.qos(T.DAY_METRICS))
+    sim = _start("sim", "sim_node", {"scenario": "large_scale", "group": 5, "mode": "realtime", "step_period_s": 0.1, "seed": 1}, env, tmp_path)
+    mapper = _start("mapper", "mapper_node", {"model": "default"}, env, tmp_path)
+    mapper2 = None
+    try:
+        sim.wait_ready(60)
+        mapper.wait_ready(60)
+        client = ros.create_client(Trigger, T.START_DAY_SERVICE)
+        assert client.wait_for_service(timeout_sec=30)
+        _wait(lambda: ros.count_subscribers(T.FLOOR_STATE) >= 1, 30, "the mapper to subscribe")
+        fut = client.call_async(Trigger.Request())
+        _wait(fut.done, 30, "start_day")
+        assert fut.result().success
+        _wait(lambda: len(outcomes) >= 25, 60, "25 steps")
+        mapper.kill()  # SIGKILL, mid-day
+        killed_at = len(outcomes)
+        _wait(lambda: len(outcomes) >= killed_at + 5, 30, "steps without a mapper")
+        mapper2 = _start("mapper2", "mapper_node", {"model": "default"}, env, tmp_path)
+        mapper2.wait_ready(60)
+        _wait(lambda: len(metrics) >= 1, 120, "the end of the day")
+    finally:
+        for p in (sim, mapper, mapper2):
+            if p is not None:
+                p.stop()
+        ros.destroy_subscription(s1)
+        ros.destroy_subscription(s2)
+    flags = np.array([int(o["fallback"][0]) for o in sorted(outcomes, key=lambda o: int(o["step"][0]))])
+    assert len(flags) == 132 and metrics[0]["fallback_steps"] == flags.sum() > 0
+    assert flags[:20].sum() == 0  # the first mapper answered
+    first_fallback = int(np.argmax(flags))
+    resumed = np.flatnonzero(flags[first_fallback:] == 0)
+    assert resumed.size > 0, "the restarted mapper was never used"
+    assert metrics[0]["missing_assignments"] == flags.sum()
+
+
+def test_sigkill_of_the_recorder_loses_about_the_last_second_and_recover_repairs_the_bag(ros, tmp_path):
+    from rosbags.highlevel import AnyReader
+
+    from chute_mapper import topics as T
+    from chute_mapper.bagfile import BagError, info, recover
+    from std_srvs.srv import Trigger
+
+    env = ros_env(DOMAIN, tmp_path / "ros_log")
+    states, metrics = [], []
+    s1 = ros.create_subscription(T.message_class(T.TYPES[T.FLOOR_STATE]), T.FLOOR_STATE, lambda m: states.append(time.monotonic()), T.qos(T.FLOOR_STATE))
+    s2 = ros.create_subscription(T.message_class(T.TYPES[T.DAY_METRICS]), T.DAY_METRICS, lambda m: metrics.append(m), T.qos(T.DAY_METRICS))
+    bag = tmp_path / "bag"
+    rec = _start("recorder", "recorder", {"output": str(bag)}, env, tmp_path)
+    sim = _start("sim", "sim_node", {"scenario": "large_scale", "group": 2, "mode": "realtime", "step_period_s": 0.05, "fallback": "reactive"}, env, tmp_path)
+    try:
+        rec.wait_ready(60)
+        sim.wait_ready(60)
+        client = ros.create_client(Trigger, T.START_DAY_SERVICE)
+        assert client.wait_for_service(timeout_sec=30)
+        _wait(lambda: ros.count_subscribers(T.FLOOR_STATE) >= 2, 30, "the recorder to subscribe")
+        fut = client.call_async(Trigger.Request())
+        _wait(fut.done, 30, "start_day")
+        _wait(lambda: len(states) >= 80, 60, "80 steps")
+        rec.kill()  # SIGKILL: no chance to close the bag
+        sent_before_kill = len(states)
+        _wait(lambda: len(metrics) >= 1, 60, "the end of the day")
+    finally:
+        sim.stop()
+        rec.stop()
+        ros.destroy_subscription(s1)
+        ros.destroy_subscription(s2)
+    with pytest.raises(BagError, match="metadata.yaml is missing"):
+        info(bag)
+    rep = recover(bag)
+    per_second = 1 / 0.05
+    assert rep.per_topic["/floor/state"] >= sent_before_kill - 1.5 * per_second - 2
+    assert rep.per_topic["/floor/state"] <= sent_before_kill
+    with AnyReader([rep.output]) as reader:
+        n = sum(1 for c, _, raw in reader.messages() if reader.deserialize(raw, c.msgtype) is not None)
+    assert n == rep.messages and info(rep.output).message_count == rep.messages
+
+
+def test_the_mapper_refuses_a_model_for_another_floor(tmp_path):
+    from chute_mapper.cli import default_model_dir
+
+    env = ros_env(DOMAIN, tmp_path / "ros_log")
+    sim = _start("sim", "sim_node", {"scenario": "simplified"}, env, tmp_path)
+    mapper = _start("mapper", "mapper_node", {"model": str(default_model_dir("large_scale"))}, env, tmp_path)
+    try:
+        sim.wait_ready(60)
+        mapper.proc.wait(60)
+    finally:
+        sim.stop()
+        code = mapper.stop()
+    assert code == 3
+    out = mapper.output()
+    assert "does not fit this floor" in out and "120 agents" in out and "has 20" in out
+
+
+def test_the_sim_ignores_stale_duplicate_and_infeasible_answers(ros, tmp_path):
+    from chute_mapper import topics as T
+    from std_srvs.srv import Trigger
+
+    env = ros_env(DOMAIN, tmp_path / "ros_log")
+    pub = ros.create_publisher(T.message_class(T.TYPES[T.ASSIGNMENT]), T.ASSIGNMENT, T.qos(T.ASSIGNMENT))
+    metrics = []
+
+    def answer(msg):
+        table = T.parse_table(msg, T.STATE_FIELDS)
+        step, day = T.step_day(table)
+        zeros = np.zeros(20, dtype=np.int32)
+
+        def send(s, a):
+            pub.publish(T.table_msg(T.ASSIGNMENT_FIELDS, {"step": s, "day": day, "new_chutes": a}, 20))
+
+        if step == 2:
+            send(step, np.ones(20, dtype=np.int32))  # 20 new chutes, 10 free: infeasible
+        elif step == 3:
+            send(step + 5, zeros)  # answers another step: stale, and this step's answer never comes
+        elif step == 4:
+            send(step, zeros)
+            send(step, zeros)  # a duplicate
+        else:
+            send(step, zeros)
+
+    s1 = ros.create_subscription(T.message_class(T.TYPES[T.FLOOR_STATE]), T.FLOOR_STATE, answer, T.qos(T.FLOOR_STATE))
+    s2 = ros.create_subscription(T.message_class(T.TYPES[T.DAY_METRICS]), T.DAY_METRICS, lambda m: metrics.append(T.parse_day_metrics(m)), T.qos(T.DAY_METRICS))
+    sim = _start("sim", "sim_node", {"scenario": "simplified", "assignment_timeout_s": 0.5, "fallback": "none"}, env, tmp_path)
+    try:
+        sim.wait_ready(60)
+        client = ros.create_client(Trigger, T.START_DAY_SERVICE)
+        assert client.wait_for_service(timeout_sec=30)
+        _wait(lambda: ros.count_publishers(T.FLOOR_STATE) >= 1 and ros.count_subscribers(T.ASSIGNMENT) >= 1, 30, "the sim to connect")
+        time.sleep(0.5)
+        fut = client.call_async(Trigger.Request())
+        _wait(fut.done, 30, "start_day")
+        _wait(lambda: len(metrics) >= 1, 60, "the end of the day")
+        fut2 = client.call_async(Trigger.Request())
+        _wait(fut2.done, 30, "the second start_day")
+    finally:
+        sim.stop()
+        ros.destroy_subscription(s1)
+        ros.destroy_subscription(s2)
+        ros.destroy_publisher(pub)
+    m = metrics[0]
+    assert m["infeasible_assignments"] == 1
+    assert m["missing_assignments"] == 1
+    assert m["duplicate_assignments"] >= 1
+    assert m["stale_assignments"] >= 1
+    assert m["fallback_steps"] == 2
+    assert "fallback" in sim.output() and "infeasible" in sim.output()
