@@ -1,4 +1,5 @@
-# make demo : set up .venv (first run only) and run the main job on the shipped default model
+# make demo : set up .venv (first run only), then sim + mapper + recorder for one large-scale day (lockstep)
+#             with the shipped DRMARL model; prints the metrics table and the bag's path
 # make test : set up .venv (first run only) and run the test suite
 SHELL := /bin/bash
 PYTHON ?= python3.11
@@ -10,7 +11,7 @@ STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: demo test bench venv clean
+.PHONY: demo test bench venv report ablation models bags clean
 
 venv: $(STAMP)
 
@@ -21,17 +22,40 @@ $(PY):
 # Re-running does not reinstall: the stamp is newer than what it depends on.
 $(STAMP): $(PY) requirements.txt constraints.txt setup.py setup.cfg package.xml
 	$(PY) -m pip install --quiet -r requirements.txt -c constraints.txt
-	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e . 2>&1 | grep -v -e '^\s*$$' -e 'Editable' -e '\*\*\*' -e '!!' -e 'folders in your working' -e 'name as your package' -e 'WheelFile' || true
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/chute-mapper simulate --scenario large_scale --policy reactive --group 21 --days 1
+	$(PY) launch_scripts/sim_and_mapper.py --scenario large_scale --group 21 --days 1 --model default
 
 test: $(STAMP)
 	$(PY) -m pytest -q
 
 bench: $(STAMP)
 	$(PY) bench/sim_speed.py
+	$(PY) bench/allocation.py
+	$(PY) bench/training.py
+	$(PY) bench/ros_latency.py
+
+# docs/results.md and its plots: trains every method (hours; finished runs under runs/report are reused)
+report: $(STAMP)
+	$(PY) -m chute_mapper.reports.results --runs runs/report --out docs
+
+ablation: $(STAMP)
+	$(PY) -m chute_mapper.reports.ablation --runs runs/ablation --out docs
+
+# copy the report's DRMARL (Q_CB) models into the package (what the mapper serves as 'default')
+models: $(STAMP)
+	$(PY) -m chute_mapper.reports.ship_models --runs runs/report
+
+# the shipped recordings: two synthetic-history days of each of the 21 groups, and one demo run
+bags: $(STAMP)
+	rm -rf bags/history bags/demo
+	$(PY) launch_scripts/sim_and_mapper.py --scenario large_scale --source history \
+	    --history-dates $$($(VENV)/bin/chute-mapper history --pick 2 --dates-only) --days 0 --model default \
+	    --bag bags/history --run-dir runs/bags_history
+	$(PY) launch_scripts/sim_and_mapper.py --scenario large_scale --group 21 --days 1 --seed 0 --model default \
+	    --bag bags/demo --run-dir runs/bags_demo
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -269,6 +269,73 @@ def cmd_bag_recover(args: argparse.Namespace) -> int:
     return 0
 
 
+def describe_message(topic: str, msg, width: int) -> str:
+    """A readable rendering of a contract message (what `ros2 topic echo` would show, condensed)."""
+    from . import topics as T
+
+    kind = T.TYPES.get(topic, "")
+    if kind.endswith("MultiArray"):
+        table = T.parse_table(msg)
+        dims = [f"{d.label} (size {d.size}, stride {d.stride})" for d in msg.layout.dim]
+        lines = [f"layout: {'; '.join(dims)}; data_offset {msg.layout.data_offset}"]
+        n = len(next(iter(table.values())))
+        for name, row in table.items():
+            vals = " ".join(f"{v:g}" for v in row[:width])
+            lines.append(f"  {name:>20s}: {vals}{' ...' if n > width else ''}")
+        return "\n".join(lines)
+    if kind.endswith("String"):
+        text = msg.data
+        return text if len(text) < 4000 else text[:4000] + "\n..."
+    if kind.endswith("DiagnosticArray"):
+        st = msg.status[0]
+        head = f"stamp {msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d}; status '{st.name}' ({st.message}), hardware_id {st.hardware_id}"
+        return head + "\n" + "\n".join(f"  {kv.key}: {kv.value}" for kv in st.values)
+    if kind.endswith("Clock"):
+        return f"clock: {msg.clock.sec}.{msg.clock.nanosec:09d}"
+    return repr(msg)
+
+
+def cmd_bag_echo(args: argparse.Namespace) -> int:
+    import datetime as dt
+
+    from . import topics as T
+    from .bagfile import BagError, messages
+
+    try:
+        n = 0
+        for topic, typ, t, msg in messages(args.bag, [args.topic]):
+            if n >= args.count:
+                break
+            when = dt.datetime.fromtimestamp(t / 1e9, dt.timezone.utc).isoformat()
+            print(f"--- {topic} ({typ}) at {when} (log time {t})")
+            print(describe_message(topic, msg, args.width))
+            n += 1
+    except (BagError, T.TopicError) as exc:
+        raise UsageError(str(exc)) from None
+    if n == 0:
+        raise UsageError(f"{args.bag}: no message on {args.topic}")
+    return 0
+
+
+def cmd_history(args: argparse.Namespace) -> int:
+    scenario = _load_scenario(args.scenario)
+    hist = scenario.history
+    if hist is None:
+        raise UsageError(f"scenario '{scenario.name}' has analytic groups, no history")
+    picks = []
+    for g, label in enumerate(scenario.groups.labels):
+        days = hist.days_in_group(g)
+        mid = len(days) // 2
+        chosen = [days[(mid + k * 4) % len(days)] for k in range(args.pick)]  # spread over weekdays
+        picks += [d.date.isoformat() for d in chosen]
+        if not args.dates_only:
+            print(f"group {g + 1:2d} {label}: {len(days)} days, {days[0].date} .. {days[-1].date}"
+                  + (f"; picked {', '.join(d.date.isoformat() for d in chosen)}" if args.pick else ""))
+    if args.dates_only:
+        print(",".join(picks))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="chute-mapper", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -318,6 +385,12 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_evaluate)
 
+    h = sub.add_parser("history", help="the synthetic history's induction groups and their days")
+    h.add_argument("--scenario", default="large_scale")
+    h.add_argument("--pick", type=int, default=0, help="pick this many dates per group (spread over the week)")
+    h.add_argument("--dates-only", action="store_true", help="print only the picked dates, comma-separated")
+    h.set_defaults(func=cmd_history)
+
     b = sub.add_parser("bag", help="inspect or repair recorded bags")
     bs = b.add_subparsers(dest="bag_command", required=True)
     bi = bs.add_parser("info", help="topics, types, message counts and time range of a bag")
@@ -328,6 +401,12 @@ def build_parser() -> argparse.ArgumentParser:
     br.add_argument("bag")
     br.add_argument("--out", help="new bag directory (default BAG_recovered)")
     br.set_defaults(func=cmd_bag_recover)
+    be = bs.add_parser("echo", help="print recorded messages of one topic (ros2 topic echo is not on PyPI)")
+    be.add_argument("bag")
+    be.add_argument("--topic", required=True)
+    be.add_argument("--count", type=int, default=1)
+    be.add_argument("--width", type=int, default=8, help="destinations shown per table row")
+    be.set_defaults(func=cmd_bag_echo)
     return p
 
 
@@ -343,6 +422,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f"chute-mapper: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into head & co.
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":

@@ -238,7 +238,7 @@ def day_metrics_msg(metrics: DayMetrics, extra: Mapping[str, Any], stamp_ns: int
 
 
 METRIC_TYPES = {f: int for f in ("arrived", "throughput", "recirculation_amount", "missed_departure", "unsorted_end", "chutes_assigned", "chute_releases", "fallback_steps", "day", "group", "seed", "stale_assignments", "duplicate_assignments", "infeasible_assignments", "missing_assignments")}
-METRIC_TYPES.update({f: float for f in ("recirculation_rate", "total_reward", "round_trip_p50_ms", "round_trip_p99_ms")})
+METRIC_TYPES.update({f: float for f in ("recirculation_rate", "total_reward", "round_trip_p50_ms", "round_trip_p99_ms", "day_wall_s")})
 
 
 def parse_day_metrics(msg) -> dict[str, Any]:

@@ -184,6 +184,7 @@ class SimNode(Node):
         self.get_logger().info(f"day {day} ({date}, group {group + 1}) starts: {self.p['mode']}")
         round_trips = []
         fallbacks = 0
+        day_t0 = time.perf_counter()
         lockstep = self.p["mode"] == "lockstep"
         wait_s = float(self.p["assignment_timeout_s"] if lockstep else self.p["step_period_s"])
         next_tick = time.perf_counter()
@@ -232,6 +233,7 @@ class SimNode(Node):
                 "day": day, "date": date.isoformat(), "group": group + 1, "group_label": self.scenario.groups.labels[group],
                 "seed": int(self.p["seed"]), "source": self.p["source"], "mode": self.p["mode"], **self.counts,
                 "round_trip_p50_ms": round(float(np.nanpercentile(rt, 50)), 4), "round_trip_p99_ms": round(float(np.nanpercentile(rt, 99)), 4),
+                "day_wall_s": round(time.perf_counter() - day_t0, 4),
             }
             self.pub[T.DAY_METRICS].publish(T.day_metrics_msg(m, extra, end_ns, self.scenario.name))
             self.get_logger().info(

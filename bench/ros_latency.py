@@ -1,0 +1,137 @@
+"""Mapper decision latency and the simulator's round trip over ROS, against a bare rclpy echo.
+
+Run: .venv/bin/python bench/ros_latency.py [--days 1] [--solver dp]
+Goals (issue 4): mapper p99 under 5 ms with the dp solver on the large-scale floor; a full lockstep day
+under 5 s. Figures:
+  * decision latency: the mapper's own measure, floor state received -> assignment published (/mapper/latency)
+  * round trip seen by the sim: state published -> assignment received (the day's metrics, p50/p99)
+  * bare echo: a message of the same size (the large-scale floor state) published by one process and
+    echoed back by another rclpy process, timed by the first (the floor's transport cost alone)
+Everything runs on loopback on a random ROS domain; both measurements come from the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from launch_scripts.processes import NodeProcess, random_domain, ros_env  # noqa: E402
+
+ECHO = r'''
+import signal, sys, rclpy
+from rclpy.signals import SignalHandlerOptions
+from std_msgs.msg import Int32MultiArray
+from chute_mapper import topics as T
+rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+stop = []
+signal.signal(signal.SIGINT, lambda *_: stop.append(1)); signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+n = rclpy.create_node("bare_echo")
+pub = n.create_publisher(Int32MultiArray, "/bench/echo_back", T.qos(T.FLOOR_STATE))
+n.create_subscription(Int32MultiArray, "/bench/echo", pub.publish, T.qos(T.FLOOR_STATE))
+print("READY echo", flush=True)
+while not stop:
+    rclpy.spin_once(n, timeout_sec=0.1)
+n.destroy_node(); rclpy.try_shutdown()
+'''
+
+
+def percentiles(xs):
+    import numpy as np
+
+    a = np.asarray(xs, dtype=float)
+    return float(np.percentile(a, 50)), float(np.percentile(a, 99))
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--days", type=int, default=1)
+    p.add_argument("--solver", default="dp", choices=("dp", "ortools"))
+    p.add_argument("--echoes", type=int, default=1000)
+    args = p.parse_args()
+    run = Path(tempfile.mkdtemp(prefix="ros_latency_"))
+    domain = random_domain()
+    env = ros_env(domain, run / "ros_log")
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR", "FASTRTPS_DEFAULT_PROFILES_FILE")})
+
+    # 1. a full lockstep day through the launcher (sim + mapper + recorder)
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, str(ROOT / "launch_scripts" / "sim_and_mapper.py"), "--scenario", "large_scale", "--group", "21",
+                        "--days", str(args.days), "--solver", args.solver, "--run-dir", str(run / "day"), "--domain", str(domain), "--json"],
+                       capture_output=True, text=True, env=dict(os.environ))
+    wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        print(r.stdout + r.stderr)
+        return 1
+    out = json.loads(r.stdout[r.stdout.index("{"):])
+    from chute_mapper import topics as T
+    from chute_mapper.bagfile import messages
+
+    lat = [float(T.parse_table(m)["latency_ms"][0]) for _, _, _, m in messages(out["bag"], [T.MAPPER_LATENCY])]
+    clocks = sorted(t for _, _, t, _ in messages(out["bag"], [T.CLOCK]))
+    days = out["days"]
+
+    # 2. bare rclpy echo of a message of the same size
+    echo = NodeProcess("echo", [sys.executable, "-c", ECHO], env, run)
+    import numpy as np
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    from std_msgs.msg import Int32MultiArray
+
+    from sim_node.scenario import Scenario
+
+    sc = Scenario.load("large_scale")
+    floor = sc.floor()
+    obs = floor.reset(0, 0)
+    msg = T.state_msg(obs, 0)
+    rtts = []
+    try:
+        echo.wait_ready(60)
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node("bench_pinger")
+        got = []
+        pub = node.create_publisher(Int32MultiArray, "/bench/echo", T.qos(T.FLOOR_STATE))
+        node.create_subscription(Int32MultiArray, "/bench/echo_back", lambda m: got.append(time.perf_counter()), T.qos(T.FLOOR_STATE))
+        end = time.monotonic() + 30
+        while (node.count_subscribers("/bench/echo") < 1 or node.count_publishers("/bench/echo_back") < 1) and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        for i in range(args.echoes + 50):
+            n0 = len(got)
+            t = time.perf_counter()
+            pub.publish(msg)
+            while len(got) == n0:
+                rclpy.spin_once(node, timeout_sec=0.5)
+            if i >= 50:  # warm-up
+                rtts.append(1e3 * (got[-1] - t))
+        node.destroy_node()
+        rclpy.try_shutdown()
+    finally:
+        echo.stop()
+
+    l50, l99 = percentiles(lat)
+    e50, e99 = percentiles(rtts)
+    rt50 = float(np.mean([d["round_trip_p50_ms"] for d in days]))
+    rt99 = float(np.mean([d["round_trip_p99_ms"] for d in days]))
+    size = len(msg.data) * 4
+    print(f"ROS latency, large-scale floor, {args.solver} solver, {len(days)} lockstep day(s), domain {domain}")
+    print(f"  mapper decision latency (state in -> assignment out): p50 {l50:6.3f} ms   p99 {l99:6.3f} ms   (goal p99 < 5 ms)")
+    print(f"  round trip seen by the sim (state out -> answer in)  : p50 {rt50:6.3f} ms   p99 {rt99:6.3f} ms")
+    print(f"  bare rclpy echo of a {size}-byte state               : p50 {e50:6.3f} ms   p99 {e99:6.3f} ms")
+    print(f"  round trip / bare echo                               : p50 {rt50 / e50:6.2f} x   p99 {rt99 / e99:6.2f} x")
+    day_s = float(np.mean([d["day_wall_s"] for d in days]))
+    print(f"  one lockstep day, 132 steps (start_day -> day metrics)   : {day_s:6.2f} s          (goal < 5 s)")
+    print(f"  the whole launcher run (start-up, {len(days)} day(s), shutdown): {wall:.1f} s; "
+          f"simulated hours in the bag: {(clocks[-1] - clocks[0]) / 3.6e12:.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

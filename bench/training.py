@@ -1,0 +1,77 @@
+"""Training wall time per method: simplified (300 episodes) and large-scale (a short run, scaled).
+
+Run: .venv/bin/python bench/training.py [--large-episodes 10]
+Goals (issue 3), on this machine: simplified DRMARL (Q_CB) under 120 s; large-scale DRMARL (Q_CB) 200
+episodes under 30 minutes. The paper's figures: simplified DRMARL with Q_CB under 300 s against at least
+2,900 s for exhaustive search; about 924 hours on 64 vCPUs for exhaustive large-scale training.
+DRMARL (Q_CB) is reported for its own training (Algorithm 2) and with its prerequisites (the MARL policy
+that explores for Algorithm 1, and Q_CB itself). All runs in one process, one after the other.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+from sim_node.scenario import Scenario  # noqa: E402
+
+from chute_mapper.training.cb import train_cb  # noqa: E402
+from chute_mapper.training.config import default_train_config  # noqa: E402
+from chute_mapper.training.groups import BanditGroups, EpisodeGroups, ExhaustiveGroups, RandomGroups  # noqa: E402
+from chute_mapper.training.loop import reward_scale, train_vdn  # noqa: E402
+
+
+def timed(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
+
+
+def bench(name: str, episodes: int, cb_episodes: int, scale_to: int | None) -> None:
+    sc = Scenario.load(name)
+    cfg = default_train_config(name).with_overrides(episodes=episodes, eval_every=0)
+    cfg = cfg.with_overrides(cb=type(cfg.cb)(**{**cfg.cb.__dict__, "episodes": cb_episodes}))
+    G = len(sc.groups)
+    allg = list(range(G))
+    marl, t_marl = timed(lambda: train_vdn(sc, cfg, EpisodeGroups(allg), 0, progress=False))
+    cb, t_cb = timed(lambda: train_cb(sc, cfg, marl.net, 0, progress=False))
+    _, t_drcb = timed(lambda: train_vdn(sc, cfg, BanditGroups(cb.net), 0, progress=False))
+    _, t_rand = timed(lambda: train_vdn(sc, cfg, RandomGroups(G, 0), 0, progress=False))
+    ex, t_exh = timed(lambda: train_vdn(sc, cfg, ExhaustiveGroups(cfg.worst_case, cfg.gamma, reward_scale(sc), None), 0, progress=False))
+    f = (scale_to / episodes) if scale_to else 1.0
+    unit = f"scaled from {episodes} to {scale_to} episodes" if scale_to else f"{episodes} episodes"
+    print(f"{name} ({unit}; Q_CB {cb_episodes} episodes{', scaled alike' if scale_to else ''}), wall time in s")
+    rows = [
+        ("MARL (all groups)", t_marl * f),
+        ("Q_CB (Algorithm 1)", t_cb * f),
+        ("DRMARL (Q_CB), Algorithm 2 alone", t_drcb * f),
+        ("DRMARL (Q_CB), with MARL + Q_CB", (t_marl + t_cb + t_drcb) * f),
+        ("DRMARL (random)", t_rand * f),
+        ("DRMARL (exhaustive)", t_exh * f),
+    ]
+    for label, t in rows:
+        print(f"  {label:<36s} {t:9.1f}")
+    print(f"  exhaustive / Q_CB (Algorithm 2 alone)      {t_exh / t_drcb:6.2f} x")
+    print(f"  exhaustive / Q_CB (with prerequisites)     {t_exh / (t_marl + t_cb + t_drcb):6.2f} x")
+    print(f"  simulated single-group steps, exhaustive / Q_CB: {ex.simulated_steps / max(1, marl.env_steps):.0f} x "
+          f"({ex.simulated_steps} vs {marl.env_steps}): the cost a slow simulator would multiply")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--simplified-episodes", type=int, default=300)
+    p.add_argument("--large-episodes", type=int, default=10)
+    args = p.parse_args()
+    bench("simplified", args.simplified_episodes, default_train_config("simplified").cb.episodes, None)
+    print("  goal: DRMARL (Q_CB) under 120 s; paper: under 300 s (Q_CB) vs at least 2,900 s (exhaustive)")
+    large = default_train_config("large_scale")
+    cb_eps = max(1, round(large.cb.episodes * args.large_episodes / large.episodes))
+    bench("large_scale", args.large_episodes, cb_eps, large.episodes)
+    print("  goal: DRMARL (Q_CB) 200 episodes under 30 min (1800 s); paper: about 924 h on 64 vCPUs for exhaustive")
+
+
+if __name__ == "__main__":
+    main()
