@@ -9,7 +9,6 @@ publishes the assignment for that (day, step) and its decision latency.
 
 from __future__ import annotations
 
-import signal
 import sys
 import time
 from pathlib import Path
@@ -18,12 +17,12 @@ import numpy as np
 import rclpy
 import torch
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
 from . import topics as T
 from .allocation import allocate
 from .model_io import ModelError, check_fits, load_model
+from .node_runtime import node_process, run_main
 from sim_node.config import ConfigError
 
 PARAMS = {"model": "default", "solver": "dp", "torch_threads": 1}
@@ -110,43 +109,22 @@ class MapperNode(Node):
         self.pub_latency.publish(T.table_msg(T.LATENCY_FIELDS, lat, 1, float64=True))
 
 
-class _Flag:
-    def __init__(self):
-        self.value = False
-
-    def set(self, *_):
-        self.value = True
-
-
-STOP = _Flag()
-
-
 def main(args=None) -> int:
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, STOP.set)
-    signal.signal(signal.SIGTERM, STOP.set)
-    node = None
-    try:
-        try:
-            node = MapperNode()
-        except ConfigError as exc:
-            print(f"mapper_node: error: {exc}", file=sys.stderr, flush=True)
-            return 2
-        announced = False
-        while not STOP.value:
-            rclpy.spin_once(node, timeout_sec=0.1)
-            if node.fatal:
-                node.get_logger().error(f"refusing to start: {node.fatal}")
-                print(f"mapper_node: error: {node.fatal}", file=sys.stderr, flush=True)
-                return 3
-            if node.ready and not announced:
-                print("READY mapper_node", flush=True)
-                announced = True
-        return 0
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    def body() -> int:
+        with node_process("mapper_node", MapperNode, args, (ConfigError,)) as (node, stop):
+            announced = False
+            while not stop:
+                rclpy.spin_once(node, timeout_sec=0.1)
+                if node.fatal:
+                    node.get_logger().error(f"refusing to start: {node.fatal}")
+                    print(f"mapper_node: error: {node.fatal}", file=sys.stderr, flush=True)
+                    return 3
+                if node.ready and not announced:
+                    print("READY mapper_node", flush=True)
+                    announced = True
+            return 0
+
+    return run_main("mapper_node", body)
 
 
 if __name__ == "__main__":

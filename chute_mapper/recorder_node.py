@@ -9,7 +9,6 @@ once a second, so a killed recorder loses at most about a second; SIGINT/SIGTERM
 from __future__ import annotations
 
 import datetime as dt
-import signal
 import sys
 import time
 from pathlib import Path
@@ -17,11 +16,11 @@ from pathlib import Path
 import rclpy
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
 from . import topics as T
 from .bagfile import BagError, BagWriter
+from .node_runtime import node_process, run_main
 
 PARAMS = {"output": "", "topics": list(T.RECORDED), "flush_period_s": 1.0}
 
@@ -70,42 +69,20 @@ class RecorderNode(Node):
         return self.writer.close({"recorded_by": "chute_mapper recorder", "closed_at": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")})
 
 
-class _Flag:
-    def __init__(self):
-        self.value = False
-
-    def set(self, *_):
-        self.value = True
-
-
-STOP = _Flag()
-
-
 def main(args=None) -> int:
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, STOP.set)
-    signal.signal(signal.SIGTERM, STOP.set)
-    node = None
-    try:
-        try:
-            node = RecorderNode()
-        except BagError as exc:
-            print(f"recorder: error: {exc}", file=sys.stderr, flush=True)
-            return 2
-        print(f"READY recorder {node.writer.path}", flush=True)
-        while not STOP.value:
-            rclpy.spin_once(node, timeout_sec=0.1)
-        # take what is already queued before closing
-        end = time.perf_counter() + 0.3
-        while time.perf_counter() < end:
-            rclpy.spin_once(node, timeout_sec=0.05)
-        path = node.close()
-        print(f"recorder: closed {path} ({sum(node.received.values())} messages)", flush=True)
-        return 0
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    def body() -> int:
+        with node_process("recorder", RecorderNode, args, (BagError,)) as (node, stop):
+            print(f"READY recorder {node.writer.path}", flush=True)
+            while not stop:
+                rclpy.spin_once(node, timeout_sec=0.1)
+            end = time.perf_counter() + 0.3  # take what is already queued before closing
+            while time.perf_counter() < end:
+                rclpy.spin_once(node, timeout_sec=0.05)
+            path = node.close()
+            print(f"recorder: closed {path} ({sum(node.received.values())} messages)", flush=True)
+            return 0
+
+    return run_main("recorder", body)
 
 
 if __name__ == "__main__":

@@ -18,18 +18,17 @@ start-up. Parameters come from ``--ros-args --params-file`` and ``-p`` (see docs
 from __future__ import annotations
 
 import datetime as dt
-import signal
 import sys
 import time
 
 import numpy as np
 import rclpy
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
 from chute_mapper import topics as T
 from chute_mapper.baselines import ReactivePolicy
+from chute_mapper.node_runtime import StopFlag, node_process, run_main
 from sim_node.config import ConfigError
 from sim_node.floor import FEATURE_NAMES, InfeasibleActionError, validate_actions
 from sim_node.scenario import Scenario
@@ -90,6 +89,7 @@ class SimNode(Node):
         self.create_service(Trigger, T.START_DAY_SERVICE, self.on_start_day)
         self.mapper_seen = False
         self.create_subscription(T.message_class(T.TYPES[T.MAPPER_INFO]), T.MAPPER_INFO, self.on_mapper_info, T.qos(T.MAPPER_INFO))
+        self.stop = StopFlag()  # main() replaces it with the one its signal handlers set
         self.day = -1  # index of the current (or last) day
         self.running = False
         self.queued = 0
@@ -153,7 +153,7 @@ class SimNode(Node):
 
     # ------------------------------------------------------------------ days
     def _spin_until(self, deadline: float, done) -> None:
-        while not done() and not STOP.is_set():
+        while not done() and not self.stop:
             left = deadline - time.perf_counter()
             if left <= 0:
                 return
@@ -188,7 +188,7 @@ class SimNode(Node):
         lockstep = self.p["mode"] == "lockstep"
         wait_s = float(self.p["assignment_timeout_s"] if lockstep else self.p["step_period_s"])
         next_tick = time.perf_counter()
-        while not self.floor.done and not STOP.is_set():
+        while not self.floor.done and not self.stop:
             t = obs.step
             self.pub[T.CLOCK].publish(T.clock_msg(T.step_time_ns(date, t, cfg.step_minutes)))
             self.awaiting, self.answer = (day, t), None
@@ -243,50 +243,26 @@ class SimNode(Node):
         self.running = False
 
 
-class _Flag:
-    def __init__(self):
-        self._set = False
-
-    def set(self, *_):
-        self._set = True
-
-    def is_set(self) -> bool:
-        return self._set
-
-
-STOP = _Flag()
-
-
 def main(args=None) -> int:
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, STOP.set)
-    signal.signal(signal.SIGTERM, STOP.set)
-    node = None
-    code = 0
-    try:
-        try:
-            node = SimNode()
-        except ConfigError as exc:
-            print(f"sim_node: error: {exc}", file=sys.stderr, flush=True)
-            return 2
-        print("READY sim_node", flush=True)
-        auto = int(node.p["days"])
-        if auto > 0:
-            node.wait_for_mapper()
-            node.queued += auto
-        while not STOP.is_set():
-            if node.queued > 0:
-                node.queued -= 1
-                node.run_day()
-                if node.queued == 0 and auto > 0 and node.p["exit_when_done"]:
-                    break
-            else:
-                rclpy.spin_once(node, timeout_sec=0.1)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    def body() -> int:
+        with node_process("sim_node", SimNode, args, (ConfigError,)) as (node, stop):
+            node.stop = stop  # the day loop checks it between steps and while waiting
+            print("READY sim_node", flush=True)
+            auto = int(node.p["days"])
+            if auto > 0:
+                node.wait_for_mapper()
+                node.queued += auto
+            while not stop:
+                if node.queued > 0:
+                    node.queued -= 1
+                    node.run_day()
+                    if node.queued == 0 and auto > 0 and node.p["exit_when_done"]:
+                        break
+                else:
+                    rclpy.spin_once(node, timeout_sec=0.1)
+            return 0
+
+    return run_main("sim_node", body)
 
 
 if __name__ == "__main__":
