@@ -80,7 +80,7 @@ def train_cb(
     shape = cb_shape(scenario, cfg)
     net = BanditNet(shape, G)
     opt = torch.optim.Adam(net.parameters(), lr=ccfg.lr)
-    controller = VDNController(marl_net.eval(), fcfg)
+    controller = VDNController(marl_net.eval(), fcfg, cfg.exploration, seed=[seed, 12])
     value = MarlValue(marl_net) if cfg.worst_case == "return" else None
     scale = reward_scale(scenario)
     cap = ccfg.buffer_size
@@ -105,8 +105,10 @@ def train_cb(
             losses, errors = [], []
             while not floor.done:
                 feats = obs.features()
-                a = controller.greedy(obs)
-                eps = ccfg.eps_start - (ccfg.eps_start - ccfg.eps_end) * min(1.0, result.env_steps / max(1, total))
+                frac = min(1.0, result.env_steps / max(1, total))
+                a_eps = ccfg.action_eps_start - (ccfg.action_eps_start - min(cfg.eps_end, ccfg.action_eps_start)) * frac
+                a = controller.act(obs, a_eps) if a_eps > 0 else controller.greedy(obs)
+                eps = ccfg.eps_start - (ccfg.eps_start - ccfg.eps_end) * frac
                 with torch.no_grad():
                     pred = net(torch.from_numpy(feats)[None], torch.from_numpy(a)[None])[0].numpy()
                 g = int(rng.integers(G)) if rng.random() < eps else int(np.argmin(pred))

@@ -24,6 +24,9 @@ class CBConfig:
     hidden: tuple[int, ...] = (64, 64)
     train_every: int = 1
     marl_episodes: int = 0  # episodes of the exploration MARL policy, when none is given (0: same as train)
+    # the MARL policy explores actions epsilon-greedily, epsilon decaying from action_eps_start to the
+    # trainer's eps_end, so Q_CB also sees the contexts DRMARL's own exploration will produce (0: greedy)
+    action_eps_start: float = 0.0
 
     def __post_init__(self) -> None:
         if self.episodes < 1 or self.batch_size < 1 or self.buffer_size < self.batch_size:
