@@ -192,7 +192,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if not policies:
         raise UsageError("nothing to evaluate: give --model DIR|default and/or --policy static,reactive,random")
     floor = scenario.floor()
-    results = {pol.name: evaluate(floor, pol, groups, args.days, seeds, scenario.groups.labels) for pol in policies}
+    results = {}
+    for pol in policies:
+        name, k = pol.name, 2
+        while name in results:  # two models of the same name: tell them apart
+            name, k = f"{pol.name} #{k}", k + 1
+        results[name] = evaluate(floor, pol, groups, args.days, seeds, scenario.groups.labels)
     out = {
         name: {"groups": [r.to_dict() for r in rows], "summary": {k: summarise(rows, k) for k in ("recirculation_rate", "throughput", "recirculation_amount")}}
         for name, rows in results.items()

@@ -29,6 +29,7 @@ def _tiny_cfg(scenario, **kw):
 @pytest.mark.parametrize("td", ["joint", "per_agent", "priced"])
 def test_td_target_maximises_over_feasible_joint_actions_only(td):
     """Two agents that each want 1 chute, budget 1: the target is the DP value, not the sum of maxima."""
+    torch.manual_seed(7)
     shape = NetShape(2, len(FEATURE_NAMES), 2, 2, (4,))
     net = SharedQNet(shape)
     learner = VDNLearner(net, TrainConfig(td=td, gamma=1.0, target_update=10**9))
@@ -39,7 +40,7 @@ def test_td_target_maximises_over_feasible_joint_actions_only(td):
         best = objective(q, allocate(q, budget))
         assert learner.target_values(s2, np.array([budget]))[0] == pytest.approx(best, abs=1e-5)
     unconstrained = q.max(axis=1).sum()
-    assert learner.target_values(s2, np.array([0]))[0] <= unconstrained + 1e-9
+    assert learner.target_values(s2, np.array([0]))[0] <= unconstrained + 1e-5  # float32 targets
 
 
 @pytest.mark.parametrize("exploration", ["uniform_joint", "per_agent", "q_noise"])
