@@ -14,7 +14,10 @@ import shutil
 import sys
 from pathlib import Path
 
-from ..model_io import MANIFEST, WEIGHTS, read_manifest
+from sim_node.scenario import Scenario
+
+from ..model_io import MANIFEST, WEIGHTS, load_model, read_manifest
+from ..training.train import summary
 
 PACKAGE_MODELS = Path(__file__).resolve().parents[1] / "models"
 
@@ -25,6 +28,9 @@ def ship(runs: Path, scenario: str, seed: int = 0) -> Path:
     dst = PACKAGE_MODELS / scenario
     dst.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(src / WEIGHTS, dst / WEIGHTS)
+    if "evaluation" not in manifest:  # the report trains without one; the shipped model carries it
+        sc = Scenario.load(scenario)
+        manifest["evaluation"] = summary(sc, load_model(src, sc.config.floor).net, days=2)
     cfg = manifest["training"]["config"]
     manifest["shipped"] = {
         "copied_from": str(src),

@@ -76,7 +76,7 @@ def _base_manifest(scenario: Scenario, cfg: TrainConfig, seed: int, command: str
     }
 
 
-def _summary(scenario: Scenario, net, days: int) -> dict:
+def summary(scenario: Scenario, net, days: int) -> dict:
     floor = scenario.floor()
     res = evaluate(floor, VDNPolicy(net, scenario.config.floor), list(range(len(scenario.groups))), days, [TEST_SEED], scenario.groups.labels)
     s = summarise(res)
@@ -111,7 +111,7 @@ def _vdn_run(scenario, cfg, selector, seed, out: Path, command, name, algo, sele
         **(extra or {}),
     })
     if summary_days:
-        manifest["evaluation"] = _summary(scenario, res.net, summary_days)
+        manifest["evaluation"] = summary(scenario, res.net, summary_days)
     save_model(out, res.net, manifest)
     return TrainRun(out, manifest)
 

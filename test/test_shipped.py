@@ -1,0 +1,37 @@
+"""What ships with the package and the repository: default models and the recordings in bags/."""
+
+from pathlib import Path
+
+import pytest
+
+from chute_mapper.cli import default_model_dir
+from chute_mapper.model_io import load_model
+from chute_mapper.recorded import read_days
+from chute_mapper.training.offline import load_recorded
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("name", ["simplified", "large_scale"])
+def test_the_default_models_are_drmarl_with_q_cb_and_fit_their_floor(request, name):
+    sc = request.getfixturevalue(name)
+    m = load_model(default_model_dir(name), sc.config.floor)
+    mf = m.manifest
+    assert mf["kind"] == "vdn" and mf["algo"] == "drmarl" and mf["group_selection"] == "cb"
+    assert mf["scenario"]["digest"] == sc.config.digest()
+    assert mf["shipped"]["reproduce"].startswith("chute-mapper train --algo drmarl --group-selection cb")
+    assert mf["evaluation"]["mean_recirculation_rate"] > 0
+    assert (default_model_dir(name) / "weights.safetensors").stat().st_size < 200_000
+
+
+def test_the_shipped_bags_are_small_and_readable():
+    total = sum(f.stat().st_size for f in (ROOT / "bags").rglob("*") if f.is_file())
+    assert total < 20 * 2**20
+    demo = read_days(ROOT / "bags" / "demo")
+    assert len(demo) == 1 and demo[0].metrics["group"] == 21 and demo[0].metrics["fallback_steps"] == 0
+
+
+def test_training_from_the_history_bags_finds_the_21_groups_again(large_scale):
+    data = load_recorded(ROOT / "bags" / "history", strict=True)
+    assert data.scenario.groups.labels == large_scale.groups.labels
+    assert len(data.days) == 42 and sorted(set(data.day_groups)) == list(range(21))
