@@ -1,6 +1,6 @@
 """Training wall time per method: simplified (300 episodes) and large-scale (a short run, scaled).
 
-Run: .venv/bin/python bench/training.py [--large-episodes 10]
+Run: .venv/bin/python bench/training.py [--large-episodes 20]
 Goals (issue 3), on this machine: simplified DRMARL (Q_CB) under 120 s; large-scale DRMARL (Q_CB) 200
 episodes under 30 minutes. The paper's figures: simplified DRMARL with Q_CB under 300 s against at least
 2,900 s for exhaustive search; about 924 hours on 64 vCPUs for exhaustive large-scale training.
@@ -63,7 +63,7 @@ def bench(name: str, episodes: int, cb_episodes: int, scale_to: int | None) -> N
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--simplified-episodes", type=int, default=300)
-    p.add_argument("--large-episodes", type=int, default=10)
+    p.add_argument("--large-episodes", type=int, default=20)
     args = p.parse_args()
     bench("simplified", args.simplified_episodes, default_train_config("simplified").cb.episodes, None)
     print("  goal: DRMARL (Q_CB) under 120 s; paper: under 300 s (Q_CB) vs at least 2,900 s (exhaustive)")
