@@ -26,7 +26,7 @@ from ..allocation import best_values
 from ..qnet import BanditNet, NetShape, SharedQNet
 from .config import TrainConfig
 from .controller import VDNController
-from .loop import reward_scale
+from .loop import net_shape, reward_scale
 
 CB_SEED_TAG = 130363
 EVAL_SEED_TAG = 7817
@@ -54,13 +54,6 @@ class CBResult:
     env_steps: int = 0
 
 
-def cb_shape(scenario: Scenario, cfg: TrainConfig) -> NetShape:
-    from sim_node.floor import FEATURE_NAMES
-
-    f = scenario.config.floor
-    return NetShape(f.n_destinations, len(FEATURE_NAMES), f.action_max + 1, cfg.embed_dim, tuple(cfg.cb.hidden))
-
-
 def train_cb(
     scenario: Scenario,
     cfg: TrainConfig,
@@ -77,7 +70,7 @@ def train_cb(
     floor = scenario.floor()
     fcfg = scenario.config.floor
     G = len(scenario.groups)
-    shape = cb_shape(scenario, cfg)
+    shape = net_shape(scenario, cfg, tuple(cfg.cb.hidden))
     net = BanditNet(shape, G)
     opt = torch.optim.Adam(net.parameters(), lr=ccfg.lr)
     controller = VDNController(marl_net.eval(), fcfg, cfg.exploration, seed=[seed, 12])

@@ -44,9 +44,11 @@ def reward_scale(scenario: Scenario) -> float:
     return 1.0 / per_step
 
 
-def net_shape(scenario: Scenario, cfg: TrainConfig) -> NetShape:
+def net_shape(scenario: Scenario, cfg: TrainConfig, hidden: tuple[int, ...] | None = None) -> NetShape:
+    """The floor fixes agents, features and actions; ``hidden`` defaults to the Q' network's layers."""
     f = scenario.config.floor
-    return NetShape(f.n_destinations, len(FEATURE_NAMES), f.action_max + 1, cfg.embed_dim, tuple(cfg.hidden))
+    layers = tuple(cfg.hidden if hidden is None else hidden)
+    return NetShape(f.n_destinations, len(FEATURE_NAMES), f.action_max + 1, cfg.embed_dim, layers)
 
 
 @dataclass
