@@ -24,7 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from launch_scripts.processes import NodeProcess, random_domain, ros_env  # noqa: E402
+from launch_scripts.processes import NodeProcess, adopt_ros_env, random_domain, ros_env  # noqa: E402
 
 ECHO = r'''
 import signal, sys, rclpy
@@ -60,7 +60,7 @@ def main() -> int:
     run = Path(tempfile.mkdtemp(prefix="ros_latency_"))
     domain = random_domain()
     env = ros_env(domain, run / "ros_log")
-    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR", "FASTRTPS_DEFAULT_PROFILES_FILE")})
+    adopt_ros_env(env)
 
     # 1. a full lockstep day through the launcher (sim + mapper + recorder)
     t0 = time.perf_counter()

@@ -40,6 +40,14 @@ def ros_env(domain_id: int, log_dir: Path, base: dict | None = None) -> dict[str
     return env
 
 
+ROS_KEYS = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR", "FASTRTPS_DEFAULT_PROFILES_FILE")
+
+
+def adopt_ros_env(env: dict[str, str]) -> None:
+    """Give this process the children's ROS settings, for an rclpy node of its own (before ``import rclpy``)."""
+    os.environ.update({k: env[k] for k in ROS_KEYS})
+
+
 class NodeProcess:
     """One node process; its stdout and stderr go to ``<run_dir>/<name>.log``."""
 

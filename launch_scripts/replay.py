@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import signal
 import sys
 import tempfile
@@ -22,7 +21,7 @@ from pathlib import Path
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from launch_scripts.processes import NodeProcess, random_domain, ros_env  # noqa: E402
+from launch_scripts.processes import NodeProcess, adopt_ros_env, random_domain, ros_env  # noqa: E402
 
 
 def parse_args(argv=None):
@@ -65,7 +64,7 @@ def open_loop(args) -> int:
         return 2
     run_dir = Path(args.run_dir or tempfile.mkdtemp(prefix="replay_"))
     env = ros_env(args.domain if args.domain is not None else random_domain(), run_dir / "ros_log")
-    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR", "FASTRTPS_DEFAULT_PROFILES_FILE")})
+    adopt_ros_env(env)
     import rclpy
     from rclpy.signals import SignalHandlerOptions
     from std_msgs.msg import String

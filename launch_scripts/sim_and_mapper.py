@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import json
-import os
 import signal
 import sys
 import time
@@ -22,7 +21,7 @@ from pathlib import Path
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from launch_scripts.processes import ROOT, NodeProcess, random_domain, ros_env  # noqa: E402
+from launch_scripts.processes import ROOT, NodeProcess, adopt_ros_env, random_domain, ros_env  # noqa: E402
 
 
 class Interrupted(Exception):
@@ -57,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     run_dir.mkdir(parents=True, exist_ok=True)
     domain = args.domain if args.domain is not None else random_domain()
     env = ros_env(domain, run_dir / "ros_log")
-    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR", "FASTRTPS_DEFAULT_PROFILES_FILE")})
+    adopt_ros_env(env)
     bag = Path(args.bag) if args.bag else run_dir / "bag"
     history_dates = [d for d in args.history_dates.split(",") if d] or [""]
     n_days = len([d for d in history_dates if d]) if args.source == "history" and args.days <= 0 else args.days
