@@ -99,15 +99,19 @@ def main() -> int:
         node = rclpy.create_node("bench_pinger")
         got = []
         pub = node.create_publisher(Int32MultiArray, "/bench/echo", T.qos(T.FLOOR_STATE))
-        node.create_subscription(Int32MultiArray, "/bench/echo_back", lambda m: got.append(time.perf_counter()), T.qos(T.FLOOR_STATE))
+        sub = node.create_subscription(Int32MultiArray, "/bench/echo_back", lambda m: got.append(time.perf_counter()), T.qos(T.FLOOR_STATE))
         end = time.monotonic() + 30
-        while (node.count_subscribers("/bench/echo") < 1 or node.count_publishers("/bench/echo_back") < 1) and time.monotonic() < end:
+        while pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1:  # our endpoints matched, not just the graph
+            if time.monotonic() > end:
+                raise SystemExit("ros_latency: the echo node did not connect within 30 s")
             rclpy.spin_once(node, timeout_sec=0.05)
         for i in range(args.echoes + 50):
             n0 = len(got)
             t = time.perf_counter()
             pub.publish(msg)
             while len(got) == n0:
+                if time.perf_counter() - t > 10:
+                    raise SystemExit(f"ros_latency: echo {i} not answered within 10 s")
                 rclpy.spin_once(node, timeout_sec=0.5)
             if i >= 50:  # warm-up
                 rtts.append(1e3 * (got[-1] - t))

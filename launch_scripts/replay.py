@@ -84,10 +84,11 @@ def open_loop(args) -> int:
             table = T.parse_table(msg, T.ASSIGNMENT_FIELDS)
             answers[T.step_day(table)[::-1]] = table["new_chutes"].astype(int)
 
-        node.create_subscription(T.message_class(T.TYPES[T.ASSIGNMENT]), T.ASSIGNMENT, on_answer, T.qos(T.ASSIGNMENT))
+        sub = node.create_subscription(T.message_class(T.TYPES[T.ASSIGNMENT]), T.ASSIGNMENT, on_answer, T.qos(T.ASSIGNMENT))
         mapper.wait_ready(90)
         deadline = time.monotonic() + 30
-        while node.count_subscribers(T.FLOOR_STATE) < 1 or node.count_publishers(T.ASSIGNMENT) < 1:
+        # our own endpoints matched, not just the graph: a state sent before the match would be lost
+        while pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1:
             if time.monotonic() > deadline or stop["flag"]:
                 raise TimeoutError("the mapper did not connect")
             rclpy.spin_once(node, timeout_sec=0.05)

@@ -85,7 +85,7 @@ class SimNode(Node):
             raise ConfigError(f"start_date must be an ISO date, got {self.p['start_date']!r}") from None
         self.fallback = ReactivePolicy(self.cfg) if self.p["fallback"] == "reactive" else None
         self.pub = {t: self.create_publisher(T.message_class(T.TYPES[t]), t, T.qos(t)) for t in (T.CLOCK, T.FLOOR_INFO, T.FLOOR_STATE, T.FLOOR_INDUCTION, T.FLOOR_OUTCOME, T.DAY_METRICS)}
-        self.create_subscription(T.message_class(T.TYPES[T.ASSIGNMENT]), T.ASSIGNMENT, self.on_assignment, T.qos(T.ASSIGNMENT))
+        self.assignment_sub = self.create_subscription(T.message_class(T.TYPES[T.ASSIGNMENT]), T.ASSIGNMENT, self.on_assignment, T.qos(T.ASSIGNMENT))
         self.create_service(Trigger, T.START_DAY_SERVICE, self.on_start_day)
         self.mapper_seen = False
         self.create_subscription(T.message_class(T.TYPES[T.MAPPER_INFO]), T.MAPPER_INFO, self.on_mapper_info, T.qos(T.MAPPER_INFO))
@@ -159,12 +159,20 @@ class SimNode(Node):
                 return
             rclpy.spin_once(self, timeout_sec=min(left, 0.05))
 
+    def mapper_connected(self) -> bool:
+        """A mapper serves this floor and both its endpoints are matched to ours.
+
+        DDS matches each endpoint on its own, so the mapper's announcement can arrive before its state
+        subscription or assignment publisher is matched; a state sent then would be answered by nobody.
+        """
+        return self.mapper_seen and self.pub[T.FLOOR_STATE].get_subscription_count() >= 1 and self.assignment_sub.get_publisher_count() >= 1
+
     def wait_for_mapper(self) -> None:
-        """Before the automatic days: wait (up to wait_for_mapper_s) for a mapper that serves this floor."""
+        """Wait (up to wait_for_mapper_s) for a connected mapper; without one every step uses the fallback."""
         deadline = time.perf_counter() + float(self.p["wait_for_mapper_s"])
-        self._spin_until(deadline, lambda: self.mapper_seen)
-        if not self.mapper_seen:
-            self.get_logger().warning(f"no mapper announced itself within {self.p['wait_for_mapper_s']} s; every step will use the fallback until one does")
+        self._spin_until(deadline, self.mapper_connected)
+        if not self.mapper_connected():
+            self.get_logger().warning(f"no mapper connected within {self.p['wait_for_mapper_s']} s; every step will use the fallback until one does")
 
     def run_day(self) -> None:
         self.day += 1
@@ -184,8 +192,10 @@ class SimNode(Node):
         self.get_logger().info(f"day {day} ({date}, group {group + 1}) starts: {self.p['mode']}")
         round_trips = []
         fallbacks = 0
-        day_t0 = time.perf_counter()
         lockstep = self.p["mode"] == "lockstep"
+        if lockstep and self.mapper_seen and not self.mapper_connected():
+            self.wait_for_mapper()  # a mapper announced itself (now or on an earlier day): let its endpoints match first
+        day_t0 = time.perf_counter()
         wait_s = float(self.p["assignment_timeout_s"] if lockstep else self.p["step_period_s"])
         next_tick = time.perf_counter()
         while not self.floor.done and not self.stop:
