@@ -218,16 +218,20 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         return 0
     print(f"scenario {scenario.name}: {args.days} day(s) x seeds {seeds} per group")
     names = list(results)
-    head = f"{'group':>6s} {'label':>11s} " + " ".join(f"{n[:22]:>22s}" for n in names)
-    print("recirculation rate (%), throughput in parentheses")
+    w = 30
+    head = f"{'group':>6s} {'label':>11s} " + " ".join(f"{n[:w]:>{w}s}" for n in names)
+    print("recirculation rate (%), then (throughput, recirculation amount) in packages per day")
     print(head)
     print("-" * len(head))
     for k, g in enumerate(groups):
-        cells = " ".join(f"{100 * results[n][k].mean('recirculation_rate'):>10.2f} ({results[n][k].mean('throughput'):>9.0f})" for n in names)
+        cells = " ".join(
+            f"{100 * r.mean('recirculation_rate'):>10.2f} ({r.mean('throughput'):>8.0f}, {r.mean('recirculation_amount'):>7.0f})"
+            for r in (results[n][k] for n in names)
+        )
         print(f"{g + 1:>6d} {scenario.groups.labels[g]:>11s} {cells}")
     print("-" * len(head))
     for label, key in (("mean", "mean"), ("std", "std"), ("worst", "worst")):
-        cells = " ".join(f"{100 * summarise(results[n])[key]:>22.2f}" for n in names)
+        cells = " ".join(f"{100 * summarise(results[n])[key]:>{w}.2f}" for n in names)
         print(f"{label:>18s} {cells}")
     if args.out:
         print(f"wrote {Path(args.out) / 'evaluation.csv'}, recirculation_rate.png, throughput.png")

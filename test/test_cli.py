@@ -60,3 +60,15 @@ def test_console_script_is_installed():
     r = subprocess.run([str(exe), "simulate", "--days", "1", "--json"], capture_output=True, text=True, env=env, timeout=120)
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["scenario"] == "simplified"
+
+
+def test_evaluate_table_shows_rate_throughput_and_amount_as_the_json_does(capsys):
+    args = ["evaluate", "--model", "default", "--policy", "reactive", "--scenario", "simplified", "--groups", "1,2", "--days", "1", "--seeds", "0"]
+    assert main(args + ["--json"]) == 0
+    ev = json.loads(capsys.readouterr().out)
+    assert main(args) == 0
+    rows = {line.split()[0]: line for line in capsys.readouterr().out.splitlines() if line.split()[:1] in (["1"], ["2"])}
+    for policy in ev["policies"].values():
+        for g in policy["groups"]:
+            cell = f"{100 * g['recirculation_rate']:.2f} ({g['throughput']:>8.0f}, {g['recirculation_amount']:>7.0f})"
+            assert cell in rows[str(g["group"])], (cell, rows)
