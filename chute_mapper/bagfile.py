@@ -202,6 +202,8 @@ def _mcap_file(path: Path) -> Path:
 
 def read_metadata(path: str | Path) -> dict[str, Any]:
     path = Path(path)
+    if path.is_file() and (path.parent / "metadata.yaml").is_file():
+        raise BagError(f"{path}: is a file of a bag; pass the bag directory {path.parent}")
     if not path.is_dir():
         raise BagError(f"{path}: no such bag directory")
     mf = path / "metadata.yaml"

@@ -121,3 +121,5 @@ def test_writer_refuses_a_non_empty_directory_and_unknown_topics(tmp_path):
     w.close()
     with pytest.raises(BagError, match="no such bag"):
         info(tmp_path / "z")
+    with pytest.raises(BagError, match=f"pass the bag directory {tmp_path / 'y'}"):
+        info(next((tmp_path / "y").glob("*.mcap")))
