@@ -225,6 +225,42 @@ def test_sigkill_of_the_recorder_loses_about_the_last_second_and_recover_repairs
     assert n == rep.messages and info(rep.output).message_count == rep.messages
 
 
+def test_ctrl_c_stops_the_launcher_cleanly_and_leaves_a_valid_bag(tmp_path):
+    import signal
+
+    from chute_mapper.bagfile import info
+
+    cmd = [PY, str(LAUNCHER), "--scenario", "large_scale", "--mode", "realtime", "--step-period", "0.05",
+           "--run-dir", str(tmp_path), "--domain", str(DOMAIN)]
+    launcher = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=dict(os.environ))
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(launcher.stdout), daemon=True)
+    reader.start()
+    try:
+        _wait(lambda: any(line.startswith("ready:") for line in lines), 120, "the launcher to be ready")
+        time.sleep(2.0)  # about 40 of the day's 132 steps
+        launcher.send_signal(signal.SIGINT)
+        code = launcher.wait(60)
+    finally:
+        launcher.kill()
+    reader.join(5)
+    out = "".join(lines)
+    assert code == 130, out
+    assert "interrupted: stopping every process" in out
+    counts = {t.name: t.count for t in info(tmp_path / "bag").topics}  # closed: metadata and summary written
+    assert 10 < counts["/floor/state"] < 132 and counts["/floor/info"] == 1
+    left = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout.split()
+    assert left == [], f"processes left running: {left}"
+
+
+def test_the_launcher_fails_when_a_node_fails(tmp_path):
+    cmd = [PY, str(LAUNCHER), "--scenario", "simplified", "--model", str(tmp_path / "no_such_model"), "--no-record",
+           "--run-dir", str(tmp_path / "run"), "--domain", str(DOMAIN)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=180, env=dict(os.environ))
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "mapper_node exited with status 3" in r.stderr and "no_such_model" in r.stderr
+
+
 def test_the_mapper_refuses_a_model_for_another_floor(tmp_path):
     from chute_mapper.cli import default_model_dir
 
