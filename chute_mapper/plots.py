@@ -14,7 +14,8 @@ import numpy as np  # noqa: E402
 
 def bars_by_group(table: dict[str, list[float]], groups: Sequence[int], ylabel: str, title: str, path: Path) -> Path:
     """One bar per policy and group; ``table[policy]`` lists the values in ``groups`` order."""
-    fig, ax = plt.subplots(figsize=(max(6, 0.45 * len(groups) * max(1, len(table)) / 2), 3.6))
+    # wide enough to tell the bars apart, never wider than a page can show
+    fig, ax = plt.subplots(figsize=(min(14.0, max(6.4, 0.12 * len(groups) * max(1, len(table)))), 4.2))
     width = 0.8 / max(1, len(table))
     x = np.arange(len(groups))
     for k, (name, vals) in enumerate(table.items()):
@@ -23,7 +24,8 @@ def bars_by_group(table: dict[str, list[float]], groups: Sequence[int], ylabel: 
     ax.set_xlabel("induction group")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
-    ax.legend(fontsize=7, ncol=min(4, len(table)))
+    ax.legend(fontsize=7, ncol=min(4, len(table)), loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False)
+    ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -82,9 +82,31 @@ def _done(path: Path) -> bool:
         return False
 
 
-def _train(algo, scenario, cfg, seed, out: Path, retrain: bool, log, **kw) -> Path:
+class BuildLog:
+    """Progress lines to stdout and <runs>/report.log, and the training time behind every run the build used."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.training_s: list[float] = []
+        self.reused = 0
+
+    def __call__(self, msg: str) -> None:
+        line = f"{dt.datetime.now().isoformat(timespec='seconds')} {msg}"
+        print(line, flush=True)
+        with open(self.path, "a") as fh:
+            fh.write(line + "\n")
+
+
+def _train(algo, scenario, cfg, seed, out: Path, retrain: bool, log: BuildLog, **kw) -> Path:
+    out = _train_or_reuse(algo, scenario, cfg, seed, out, retrain, log, **kw)
+    log.training_s.append(_wall(out))
+    return out
+
+
+def _train_or_reuse(algo, scenario, cfg, seed, out: Path, retrain: bool, log: BuildLog, **kw) -> Path:
     if _done(out) and not retrain:
         log(f"reuse {out}")
+        log.reused += 1
         return out
     t0 = time.time()
     flags = {"group_selection": kw.get("group_selection"), "marl_model": kw.get("marl_model"), "cb_model": kw.get("cb_model")}
@@ -129,7 +151,7 @@ def simplified_section(plan: Plan, runs: Path, out: Path, retrain: bool, log) ->
     metrics: dict[str, list[dict]] = {m: [] for m in methods}
     walls: dict[str, list[float]] = {m: [] for m in methods}
     sim_steps: dict[str, list[int]] = {m: [] for m in methods}
-    cb_evals = []
+    cb_evals, cb_evals_own = [], []  # Q_CB on the MARL policy's trajectories, and on DRMARL's own
     root = runs / "simplified"
     for seed in plan.simplified_seeds:
         d = root / f"seed_{seed}"
@@ -153,8 +175,9 @@ def simplified_section(plan: Plan, runs: Path, out: Path, retrain: bool, log) ->
             walls[m].append(_wall(p))  # DRMARL with Q_CB: includes its MARL exploration policy and Q_CB
             if m != "MARL (group-specific)":
                 sim_steps[m].append(int(read_manifest(p)["training"]["simulated_steps"]))
-        cbm_loaded = load_model(cbm, sc.config.floor)
-        cb_evals.append(evaluate_cb(sc, base, cbm_loaded.net, load_model(marl, sc.config.floor).net, plan.cb_eval_days, seed=0))
+        cb_net, marl_net = load_model(cbm, sc.config.floor).net, load_model(marl, sc.config.floor).net
+        cb_evals.append(evaluate_cb(sc, base, cb_net, marl_net, plan.cb_eval_days, seed=0))
+        cb_evals_own.append(evaluate_cb(sc, base, cb_net, load_model(drcb, sc.config.floor).net, plan.cb_eval_days, seed=0, value_net=marl_net))
     baselines = {
         "static (own group's forecast)": ForecastStaticPolicy(sc.config.floor, sc.groups, sc.years(), "group"),
         "static (mixture forecast)": ForecastStaticPolicy(sc.config.floor, sc.groups, sc.years(), "mixture"),
@@ -240,6 +263,77 @@ def simplified_section(plan: Plan, runs: Path, out: Path, retrain: bool, log) ->
     lines(cbc, "Q_CB training episode", "abs error (% of a step's packages)", "simplified: Q_CB training error", out / "results_simplified_cb.png")
     L += ["", "![simplified: Q_CB training](results_simplified_cb.png)", ""]
     L += _claims_simplified(summary, walls)
+    split = [(float(read_manifest(root / f"seed_{s}" / "drmarl_cb")["training"]["wall_s"]),
+              float(read_manifest(root / f"seed_{s}" / "drmarl_cb")["training"].get("prerequisite_wall_s", 0.0))) for s in seeds]
+    L += _analysis_simplified(per_seed, walls, split, cb_evals, cb_evals_own, seeds, summary["static (own group's forecast)"]["worst"])
+    return L
+
+
+def _paired(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """Mean of a - b over seeds and its standard error (nan with one seed)."""
+    d = np.asarray(a, float) - np.asarray(b, float)
+    return float(d.mean()), float(d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else float("nan")
+
+
+def _resolved(mean: float, se: float) -> str:
+    if not np.isfinite(se):
+        return "one seed: not tested"
+    return "resolved (beyond 2 standard errors)" if abs(mean) > 2 * se else "not resolved (within 2 standard errors: seed noise)"
+
+
+def _analysis_simplified(per_seed: dict, walls: dict, split: list[tuple[float, float]], cb_evals: list, cb_evals_own: list,
+                         seeds: list[int], optimum: float) -> list[str]:
+    """Why the claims that fail here fail: measured per seed, with the spread that decides them."""
+    learners = ("MARL", "DRMARL (random)", "DRMARL (with Q_CB)", "DRMARL (exhaustive)")
+    W = {m: np.array([100 * r.max() for r in per_seed[m]]) for m in learners}
+    arg = {m: [int(np.argmax(r)) + 1 for r in per_seed[m]] for m in learners}
+    L = ["### Analysis", "",
+         "Worst-group recirculation rate (%) of each training seed, the worst group in parentheses, and how often that "
+         "seed's Q_CB names the true worst group on the MARL policy's trajectories (the contexts it was trained on) and "
+         "on the trained DRMARL (with Q_CB) policy's own, with the regret of its pick against a random pick's in "
+         "parentheses (% of a step's packages; near-ties make a miss cheap, so the regret is the fairer measure):", "",
+         "| seed | " + " | ".join(learners) + " | Q_CB finds the worst group: MARL's states | DRMARL's states |",
+         "|---|" + "---|" * (len(learners) + 2)]
+    for k, sd in enumerate(seeds):
+        L.append(f"| {sd} | " + " | ".join(f"{W[m][k]:.2f} ({arg[m][k]})" for m in learners)
+                 + "".join(f" | {100 * e.argmin_hit_rate:.0f}% ({e.regret_pct:.2f} vs {e.random_regret_pct:.2f})" for e in (cb_evals[k], cb_evals_own[k])) + " |")
+    at_opt = {m: int(np.sum(W[m] <= optimum + 0.05)) for m in learners}
+    spread = {m: (W[m].min(), W[m].max()) for m in learners}
+    widest = max(hi - lo for lo, hi in spread.values())
+    means = [W[m].mean() for m in learners]
+    gap = max(means) - min(means)
+    L += ["",
+          f"- Every learner's worst group swings with the training seed: " + "; ".join(
+              f"{m} from {lo:.2f}% to {hi:.2f}%" for m, (lo, hi) in spread.items()) +
+          f". The floor's best worst group is {optimum:.2f}% (the static plan tuned on each group); seeds that reach it: " +
+          ", ".join(f"{m} {at_opt[m]} of {len(seeds)}" for m in learners) + ". "
+          + (f"The widest seed-to-seed spread ({widest:.2f} points) is larger than the largest gap between two methods' "
+             f"seed means ({gap:.2f} points), so with {len(seeds)} seeds the claims table ranks training luck as much as methods."
+             if widest > gap else
+             f"The largest gap between two methods' seed means ({gap:.2f} points) exceeds the widest seed-to-seed spread "
+             f"({widest:.2f} points)."),
+          "", "| comparison (worst group, paired by seed) | mean difference | standard error | verdict |", "|---|---|---|---|"]
+    for a, b in (("DRMARL (with Q_CB)", "MARL"), ("DRMARL (with Q_CB)", "DRMARL (exhaustive)"), ("DRMARL (random)", "DRMARL (with Q_CB)"), ("DRMARL (exhaustive)", "MARL")):
+        mu, se = _paired(W[a], W[b])
+        L.append(f"| {a} minus {b} | {mu:+.2f} points | {f'{se:.2f}' if np.isfinite(se) else '-'} | {_resolved(mu, se)} |")
+    own, pre = np.mean([x[0] for x in split]), np.mean([x[1] for x in split])
+    hit = np.mean([e.argmin_hit_rate for e in cb_evals])
+    hit_own = np.mean([e.argmin_hit_rate for e in cb_evals_own])
+    mu, se = _paired(W["DRMARL (with Q_CB)"], W["DRMARL (exhaustive)"])
+    L += ["",
+          f"- Q_CB names the true worst group at {100 * hit:.0f}% of steps on the MARL policy's trajectories and at "
+          f"{100 * hit_own:.0f}% on the DRMARL policy's own (a random pick: {100 / per_seed['MARL'][0].size:.0f}%). "
+          + ("It is trained only on the first kind, and the policy it guides leads the floor to states where it is "
+             "less reliable; " if hit_own < hit - 0.05 else "")
+          + (f"the {mu:+.2f}-point gap to exhaustive DRMARL (the same update with the true worst group) is {_resolved(mu, se).split(' (')[0]}"
+             + (", so with a predictor this accurate the gap comes from the steps it misses and from training noise."
+                if min(hit, hit_own) >= 0.75 else ", and the steps where Q_CB misses are a likely part of it.")),
+          f"- Training time: DRMARL with Q_CB costs {own:.1f} s for its own DRMARL phase plus {pre:.1f} s for its "
+          f"prerequisites (the MARL exploration policy and Q_CB); exhaustive DRMARL costs {np.mean(walls['DRMARL (exhaustive)']):.1f} s. "
+          "The paper's saving comes from not simulating every group at every step; our simulator advances all groups in "
+          "one batched step (the 'simulated steps' column), so the exhaustive search it avoids is nearly free here and "
+          "the prerequisites make Q_CB the slower method.",
+          ""]
     return L
 
 
@@ -377,7 +471,9 @@ def large_section(plan: Plan, runs: Path, out: Path, retrain: bool, log) -> list
         a, b, c, rv = (ores[m][k].mean("recirculation_rate") for m in ("MARL (Year 4)", "MARL (all groups)", "DRMARL (with Q_CB)", "reactive"))
         L.append(f"| {dist.name} | {100 * a:.2f} | {100 * b:.2f} | {100 * c:.2f} | {100 * rv:.2f} | {100 * (a - c) / a:.1f}% | {100 * (b - c) / b:.1f}% |")
     # Q_CB (Fig. 9)
-    cbe = evaluate_cb(sc, cfg, load_model(cbm, sc.config.floor).net, load_model(paths["MARL (all groups)"], sc.config.floor).net, plan.cb_eval_days, seed=0)
+    cb_net, marl_net = load_model(cbm, sc.config.floor).net, load_model(paths["MARL (all groups)"], sc.config.floor).net
+    cbe = evaluate_cb(sc, cfg, cb_net, marl_net, plan.cb_eval_days, seed=0)
+    cbe_own = evaluate_cb(sc, cfg, cb_net, load_model(paths["DRMARL (with Q_CB)"], sc.config.floor).net, plan.cb_eval_days, seed=0, value_net=marl_net)
     L += ["", "### Fig. 9 analog: Q_CB prediction error over the day", "",
           f"On {plan.cb_eval_days} test day(s): mean abs error {cbe.abs_error_pct:.3f}% of a step's packages (worst-group error "
           f"{cbe.max_abs_error_pct:.3f}%); Q_CB's argmin is the true worst group at {100 * cbe.argmin_hit_rate:.0f}% of steps; the regret of its "
@@ -401,6 +497,57 @@ def large_section(plan: Plan, runs: Path, out: Path, retrain: bool, log) -> list
     lines(curves, "training wall time (s)", "worst-group recirculation (%)", "large-scale: validation worst group during training", out / "results_large_convergence.png")
     L += ["", "![large: convergence](results_large_convergence.png)", ""]
     L += _claims_large(res, rel, gs_res, gs_groups)
+    dr = read_manifest(paths["DRMARL (with Q_CB)"])["training"]
+    L += _analysis_large(res, rel, years, degr, cbe, G, float(dr["wall_s"]), float(dr.get("prerequisite_wall_s", 0.0)),
+                         _wall(paths["DRMARL (exhaustive)"]), ores, outside, plan.large_cb_episodes, float(gs_rel[:, 0].mean()), cbe_own)
+    return L
+
+
+def _analysis_large(res, rel, years, degr, cbe, G: int, own_s: float, pre_s: float, exh_s: float, ores, outside,
+                    cb_episodes: int, gs_reduction: float, cbe_own) -> list[str]:
+    """Why the large-scale numbers differ from the paper's, from the measurements above."""
+    y = np.array(years)
+
+    def worst(m):
+        return 100 * summarise(res[m])["worst"]
+
+    r = rel["DRMARL (with Q_CB)"][:, 0]
+    per_year = ", ".join(f"Year {k}: {r[y == k].mean():+.1f}%" for k in (1, 2, 3, 4))
+    paper_y = ", ".join(f"Year {k}: {np.mean([PAPER_TABLE3[g][0] for g in range(G) if years[g] == k]):.1f}%" for k in (1, 2, 3, 4))
+    out_red = [100 * (ores["MARL (all groups)"][k].mean("recirculation_rate") - ores["DRMARL (with Q_CB)"][k].mean("recirculation_rate"))
+               / ores["MARL (all groups)"][k].mean("recirculation_rate") for k in range(len(outside))]
+    best_out = min(ores, key=lambda m: np.mean([x.mean("recirculation_rate") for x in ores[m]]))
+    learners = ("MARL (Year 4)", "MARL (all groups)", "DRMARL (random)", "DRMARL (with Q_CB)", "DRMARL (exhaustive)")
+    exh_best = worst("DRMARL (exhaustive)") <= min(worst(m) for m in learners)
+    shift_gain = min(r[y == 1].mean(), r[y == 2].mean()) > r[y == 4].mean()
+    L = ["### Analysis", "",
+         f"- How much there is to gain. MARL trained on Year 4 changes its rate by {degr[y == 1].mean():+.1f}% / {degr[y == 2].mean():+.1f}% / "
+         f"{degr[y == 3].mean():+.1f}% on Years 1 / 2 / 3 against its own year (Fig. 6 analog), and the group-specific "
+         f"lower bound is {gs_reduction:.1f}% below it on its groups (paper: {PAPER_TABLE2['MARL (group-specific)'][0]:.2f}%). "
+         + (f"The paper's DRMARL reduction (Table 2: {PAPER_TABLE2['DRMARL'][0]:.2f}%) is larger than our lower bound's, so no "
+            "policy we trained could reach it here: the shift between years on our synthetic history (docs/model.md) "
+            "leaves MARL (Year 4) far less to lose than the paper's data did. " if PAPER_TABLE2["DRMARL"][0] > gs_reduction else "")
+         + 
+         f"DRMARL (with Q_CB)'s rate reduction by year: {per_year} (paper: {paper_y})."
+         + (" The gain is where the shift is (Years 1 and 2); on Year 4, the groups MARL (Year 4) was trained on, "
+            "DRMARL gives up rate to cover the other years." if shift_gain else ""),
+         f"- Q_CB is the weak link on this floor. After {cb_episodes} training episodes it names the true worst group at "
+         f"{100 * cbe.argmin_hit_rate:.0f}% of steps (a random pick: {100 / G:.0f}%), with a mean error of "
+         f"{cbe.abs_error_pct:.1f}% of a step's packages against the paper's below 1%; on the trained DRMARL policy's own "
+         f"states it finds the worst group at {100 * cbe_own.argmin_hit_rate:.0f}% of steps. DRMARL with Q_CB therefore "
+         "learns from the true worst group's transition at a minority of steps; its worst group is "
+         f"{worst('DRMARL (with Q_CB)'):.2f}% against {worst('DRMARL (random)'):.2f}% with random selection and "
+         f"{worst('DRMARL (exhaustive)'):.2f}% with exhaustive selection (the same update with the true argmin)"
+         + (", the best worst group of every learner: the group-DRO objective works here when the group is chosen right."
+            if exh_best else "."),
+         f"- Training time: DRMARL with Q_CB took {own_s:.0f} s for its own phase plus {pre_s:.0f} s of prerequisites; "
+         f"exhaustive DRMARL {exh_s:.0f} s. As on the simplified floor, the batched step makes the exhaustive search "
+         "cheap, so the paper's 924-hour figure has no counterpart here.",
+         f"- Outside the ambiguity set (Year 5), DRMARL (with Q_CB) changes the rate by "
+         + ", ".join(f"{-x:+.1f}%" for x in out_red) +
+         f" against MARL trained on all groups; the best policy there is {best_out}. The paper's Fig. 8 claim "
+         f"(DRMARL better outside the set too) holds on {sum(x > 0 for x in out_red)} of the {len(out_red)} distributions.",
+         ""]
     return L
 
 
@@ -437,13 +584,7 @@ def _claims_large(res, rel, gs_res, gs_groups) -> list[str]:
 def build(plan: Plan, runs: Path, out: Path, retrain: bool, only: str | None = None) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     runs.mkdir(parents=True, exist_ok=True)
-    log_path = runs / "report.log"
-
-    def log(msg: str) -> None:
-        line = f"{dt.datetime.now().isoformat(timespec='seconds')} {msg}"
-        print(line, flush=True)
-        with open(log_path, "a") as fh:
-            fh.write(line + "\n")
+    log = BuildLog(runs / "report.log")
 
     t0 = time.time()
     body = []
@@ -454,14 +595,16 @@ def build(plan: Plan, runs: Path, out: Path, retrain: bool, only: str | None = N
     head = [
         "# Results: the paper's experiments on our simulator",
         "",
-        f"Generated by `{COMMAND}{'' if plan.name == 'full' else ' --plan ' + plan.name}` ({dt.date.today().isoformat()}, "
-        f"{(time.time() - t0) / 60:.0f} min including any training it had to do). The floors, their parameters and how "
+        f"Generated by `{COMMAND}{'' if plan.name == 'full' else ' --plan ' + plan.name}{' --only ' + only if only else ''}` ({dt.date.today().isoformat()}, "
+        f"{(time.time() - t0) / 60:.1f} min; its {len(log.training_s)} training runs, {log.reused} of them reused from "
+        f"earlier builds, took {sum(log.training_s) / 3600:.1f} h of training in all). The floors, their parameters and how "
         "they differ from the paper's are in [model.md](model.md); how the learners are set up is in "
         "[learning.md](learning.md). Paper numbers are quoted from the paper; every other number is measured by "
         "the command above.",
         "",
     ]
-    name = "results.md" if plan.name == "full" else f"results_{plan.name}.md"
+    # a partial build never overwrites the full document
+    name = "results" + ("" if plan.name == "full" else f"_{plan.name}") + (f"_{only}" if only else "") + ".md"
     path = out / name
     path.write_text("\n".join(head + body) + "\n")
     log(f"wrote {path}")
@@ -473,7 +616,7 @@ def main(argv=None) -> int:
     p.add_argument("--runs", default="runs/report", help="where training runs are kept (and reused)")
     p.add_argument("--out", default="docs")
     p.add_argument("--plan", default="full", choices=sorted(PLANS))
-    p.add_argument("--only", choices=("simplified", "large_scale"))
+    p.add_argument("--only", choices=("simplified", "large_scale"), help="one floor, written to results_<floor>.md")
     p.add_argument("--retrain", action="store_true")
     args = p.parse_args(argv)
     build(PLANS[args.plan], Path(args.runs), Path(args.out), args.retrain, args.only)

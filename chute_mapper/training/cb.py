@@ -164,12 +164,16 @@ class CBEvaluation:
 
 
 @torch.no_grad()
-def evaluate_cb(scenario: Scenario, cfg: TrainConfig, cb: BanditNet, policy_net: SharedQNet, days: int, seed: int) -> CBEvaluation:
+def evaluate_cb(scenario: Scenario, cfg: TrainConfig, cb: BanditNet, policy_net: SharedQNet, days: int, seed: int,
+                value_net: SharedQNet | None = None) -> CBEvaluation:
+    """Q_CB on the greedy trajectories of ``policy_net``; with worst_case 'return' the truth's bootstrap is
+    ``value_net`` (default ``policy_net``): pass the MARL policy Q_CB was trained with to judge it on another
+    policy's states against the same target."""
     floor = scenario.floor()
     fcfg = scenario.config.floor
     G = len(scenario.groups)
     controller = VDNController(policy_net.eval(), fcfg)
-    value = MarlValue(policy_net) if cfg.worst_case == "return" else None
+    value = MarlValue(policy_net if value_net is None else value_net) if cfg.worst_case == "return" else None
     scale = reward_scale(scenario)
     rng = np.random.default_rng([seed, EVAL_SEED_TAG])
     rows = []
