@@ -164,8 +164,9 @@ def allocate_batch(
     """Many instances at once: q (B, N, A+1), budgets (B,) -> (actions (B, N) or None, values (B,)).
 
     One DP over agents, vectorised over instances and chutes (a sliding window per action). No agent
-    needs more chutes than its unconstrained best action, so the chute axis stops at the largest
-    min(budget + 1, sum of best actions) in the batch. ``dtype=np.float32`` halves the cost (training
+    needs more chutes than its unconstrained best action, so the chute axis stops at min(budget + 1,
+    sum of best actions); instances are grouped by that width so that a few large budgets (the first
+    steps of a day) do not widen the many small ones. ``dtype=np.float32`` halves the cost (training
     targets). With ``marginal=True`` also returns the value of one more chute, V(budget+1) - V(budget)
     (the budget's shadow price), as a third array.
     """
@@ -175,6 +176,51 @@ def allocate_batch(
     budgets = _check_budgets(budgets, B)
     b = np.minimum(budgets, greedy.sum(axis=1))
     b_plus = np.minimum(budgets + 1, greedy.sum(axis=1))
+    actions = np.zeros((B, N), dtype=np.int64) if want_actions else None
+    values = np.zeros(B)
+    upper = np.zeros(B)
+    for idx in _width_groups(b_plus, greedy):
+        a, v, u = _batch_dp(q[idx], greedy[idx], b[idx], b_plus[idx], want_actions)
+        values[idx], upper[idx] = v, u
+        if want_actions:
+            actions[idx] = a
+    if marginal:
+        return actions, values, upper - values
+    return actions, values
+
+
+# One numpy call of the DP against one element it touches: about 0.5 us and 0.3 ns (float32) on the
+# project's 2-core machine. Only the ratio matters: it decides when splitting a batch by width pays.
+_CALL_COST, _ELEMENT_COST = 1.0, 6.0e-4
+
+
+def _dp_cost(n: int, width: int, a_top: np.ndarray) -> float:
+    calls = a_top.size + np.minimum(a_top, width).sum()
+    return calls * (_CALL_COST + _ELEMENT_COST * n * (width + 1))
+
+
+def _width_groups(b_plus: np.ndarray, greedy: np.ndarray) -> list[np.ndarray]:
+    """Split the instances, sorted by chute-axis width, where the estimated DP cost falls; recursively."""
+    order = np.argsort(b_plus, kind="stable")
+    if order.size < 2:
+        return [order]
+    w = b_plus[order]
+    a_top = greedy[order].max(axis=0)
+    whole = _dp_cost(order.size, int(w[-1]), a_top)
+    best, cut = whole, 0
+    for k in np.flatnonzero(np.diff(w)) + 1:  # cut between different widths only
+        c = _dp_cost(int(k), int(w[k - 1]), a_top) + _dp_cost(order.size - int(k), int(w[-1]), a_top)
+        if c < best:
+            best, cut = c, int(k)
+    if cut == 0:
+        return [order]
+    low, high = order[:cut], order[cut:]
+    return [low[i] for i in _width_groups(b_plus[low], greedy[low])] + [high]
+
+
+def _batch_dp(q: np.ndarray, greedy: np.ndarray, b: np.ndarray, b_plus: np.ndarray, want_actions: bool):
+    B, N, A1 = q.shape
+    dtype = q.dtype
     M = int(b_plus.max()) if B else 0
     # actions above an agent's greedy action are dominated, so agent i needs a only up to its largest
     # greedy action in the batch (trained Q' usually want few chutes: most of this loop is skipped)
@@ -206,9 +252,7 @@ def allocate_batch(
             a = choice[i, rows, m]
             actions[:, i] = a
             m = m - a
-    if marginal:
-        return actions, values, v[rows, b_plus].astype(np.float64) - values
-    return actions, values
+    return actions, values, v[rows, b_plus].astype(np.float64)
 
 
 def best_values(q, budgets, dtype=np.float64) -> np.ndarray:

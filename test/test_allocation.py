@@ -133,3 +133,19 @@ def test_every_assignment_respects_the_chute_budget(q, budget):
         for alt in range(q.shape[1]):
             if a.sum() - a[i] + alt <= budget:
                 assert q[i, alt] - q[i, a[i]] <= 1e-9 * max(1.0, abs(base))
+
+
+def test_a_batch_split_by_budget_width_gives_every_instance_its_own_answer():
+    from chute_mapper.allocation import _width_groups
+
+    rng = np.random.default_rng(11)
+    q = rng.normal(size=(60, 30, 11))
+    budgets = np.where(np.arange(60) % 15 == 0, 150, rng.integers(0, 4, 60))  # a few wide, many narrow
+    greedy = np.argmax(q, axis=2)
+    groups = _width_groups(np.minimum(budgets + 1, greedy.sum(axis=1)), greedy)
+    assert len(groups) > 1 and sorted(np.concatenate(groups).tolist()) == list(range(60))
+    actions, values, price = allocate_batch(q, budgets, marginal=True)
+    for b in range(60):
+        v = objective(q[b], allocate(q[b], int(budgets[b])))
+        assert values[b] == pytest.approx(v, abs=1e-9) and objective(q[b], actions[b]) == pytest.approx(v, abs=1e-9)
+        assert price[b] == pytest.approx(objective(q[b], allocate(q[b], int(budgets[b]) + 1)) - v, abs=1e-9)
