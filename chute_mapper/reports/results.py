@@ -511,6 +511,9 @@ def _analysis_large(res, rel, years, degr, cbe, G: int, own_s: float, pre_s: flo
     def worst(m):
         return 100 * summarise(res[m])["worst"]
 
+    def mean(m):
+        return 100 * summarise(res[m])["mean"]
+
     r = rel["DRMARL (with Q_CB)"][:, 0]
     per_year = ", ".join(f"Year {k}: {r[y == k].mean():+.1f}%" for k in (1, 2, 3, 4))
     paper_y = ", ".join(f"Year {k}: {np.mean([PAPER_TABLE3[g][0] for g in range(G) if years[g] == k]):.1f}%" for k in (1, 2, 3, 4))
@@ -540,6 +543,10 @@ def _analysis_large(res, rel, years, degr, cbe, G: int, own_s: float, pre_s: flo
          f"{worst('DRMARL (exhaustive)'):.2f}% with exhaustive selection (the same update with the true argmin)"
          + (", the best worst group of every learner: the group-DRO objective works here when the group is chosen right."
             if exh_best else "."),
+         f"- Against the reactive baseline DRMARL (with Q_CB)'s mean rate is {mean('DRMARL (with Q_CB)'):.2f}% vs "
+         f"{mean('reactive'):.2f}% ({mean('reactive') - mean('DRMARL (with Q_CB)'):+.2f} points in its favour, one training "
+         f"seed) and its worst group {worst('DRMARL (with Q_CB)'):.2f}% vs {worst('reactive'):.2f}%"
+         + ("; the reactive rule is the more robust of the two here." if worst("reactive") < worst("DRMARL (with Q_CB)") else "."),
          f"- Training time: DRMARL with Q_CB took {own_s:.0f} s for its own phase plus {pre_s:.0f} s of prerequisites; "
          f"exhaustive DRMARL {exh_s:.0f} s. As on the simplified floor, the batched step makes the exhaustive search "
          "cheap, so the paper's 924-hour figure has no counterpart here.",
