@@ -205,7 +205,7 @@ def _width_groups(b_plus: np.ndarray, greedy: np.ndarray) -> list[np.ndarray]:
     if order.size < 2:
         return [order]
     w = b_plus[order]
-    a_top = greedy[order].max(axis=0)
+    a_top = greedy.max(axis=0)
     whole = _dp_cost(order.size, int(w[-1]), a_top)
     best, cut = whole, 0
     for k in np.flatnonzero(np.diff(w)) + 1:  # cut between different widths only
@@ -214,8 +214,7 @@ def _width_groups(b_plus: np.ndarray, greedy: np.ndarray) -> list[np.ndarray]:
             best, cut = c, int(k)
     if cut == 0:
         return [order]
-    low, high = order[:cut], order[cut:]
-    return [low[i] for i in _width_groups(b_plus[low], greedy[low])] + [high]
+    return [part[i] for part in (order[:cut], order[cut:]) for i in _width_groups(b_plus[part], greedy[part])]
 
 
 def _batch_dp(q: np.ndarray, greedy: np.ndarray, b: np.ndarray, b_plus: np.ndarray, want_actions: bool):
@@ -223,7 +222,7 @@ def _batch_dp(q: np.ndarray, greedy: np.ndarray, b: np.ndarray, b_plus: np.ndarr
     dtype = q.dtype
     M = int(b_plus.max()) if B else 0
     # actions above an agent's greedy action are dominated, so agent i needs a only up to its largest
-    # greedy action in the batch (trained Q' usually want few chutes: most of this loop is skipped)
+    # greedy action in the batch (when Q' want few chutes, most of this loop is skipped)
     a_top = greedy.max(axis=0) if B else np.zeros(N, dtype=np.int64)
     v = np.zeros((B, M + 1), dtype=dtype)
     choice = np.zeros((N, B, M + 1), dtype=np.int16) if want_actions else None
