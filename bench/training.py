@@ -32,8 +32,7 @@ def timed(fn):
 
 def bench(name: str, episodes: int, cb_episodes: int, scale_to: int | None) -> None:
     sc = Scenario.load(name)
-    cfg = default_train_config(name).with_overrides(episodes=episodes, eval_every=0)
-    cfg = cfg.with_overrides(cb=type(cfg.cb)(**{**cfg.cb.__dict__, "episodes": cb_episodes}))
+    cfg = default_train_config(name).with_overrides(episodes=episodes, eval_every=0).with_cb(episodes=cb_episodes)
     G = len(sc.groups)
     allg = list(range(G))
     marl, t_marl = timed(lambda: train_vdn(sc, cfg, EpisodeGroups(allg), 0, progress=False))

@@ -142,8 +142,7 @@ def _rates(results: list[GroupResult]) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------- simplified
 def simplified_section(plan: Plan, runs: Path, out: Path, retrain: bool, log) -> list[str]:
     sc = Scenario.load("simplified")
-    base = default_train_config("simplified").with_overrides(episodes=plan.simplified_episodes)
-    base = base.with_overrides(cb=type(base.cb)(**{**base.cb.__dict__, "episodes": plan.simplified_cb_episodes}))
+    base = default_train_config("simplified").with_overrides(episodes=plan.simplified_episodes).with_cb(episodes=plan.simplified_cb_episodes)
     G = len(sc.groups)
     floor = sc.floor()
     methods = ("MARL", "DRMARL (random)", "DRMARL (with Q_CB)", "DRMARL (exhaustive)", "MARL (group-specific)")
@@ -376,8 +375,7 @@ def _rel(base: GroupResult, new: GroupResult) -> tuple[float, float, float]:
 
 def large_section(plan: Plan, runs: Path, out: Path, retrain: bool, log) -> list[str]:
     sc = Scenario.load("large_scale")
-    cfg = default_train_config("large_scale").with_overrides(episodes=plan.large_episodes)
-    cfg = cfg.with_overrides(cb=type(cfg.cb)(**{**cfg.cb.__dict__, "episodes": plan.large_cb_episodes}))
+    cfg = default_train_config("large_scale").with_overrides(episodes=plan.large_episodes).with_cb(episodes=plan.large_cb_episodes)
     G = len(sc.groups)
     years = sc.years()
     seed = plan.large_seeds[0]

@@ -81,6 +81,10 @@ class TrainConfig:
     def with_overrides(self, **kw) -> "TrainConfig":
         return dataclasses.replace(self, **kw)
 
+    def with_cb(self, **kw) -> "TrainConfig":
+        """The same settings with some of Algorithm 1's (the ``cb`` section) replaced."""
+        return dataclasses.replace(self, cb=dataclasses.replace(self.cb, **kw))
+
 
 def default_train_config(scenario_name: str) -> TrainConfig:
     ref = resources.files("chute_mapper.training") / "defaults" / f"{scenario_name}.yaml"
