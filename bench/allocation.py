@@ -12,24 +12,15 @@ from __future__ import annotations
 
 import os
 import statistics
-import time
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 import numpy as np  # noqa: E402
 
 from chute_mapper.allocation import allocate, allocate_batch, best_values, objective  # noqa: E402
+from timing import median_ms  # noqa: E402  (bench/ is the script's directory)
 
 N, A1 = 120, 11
-
-
-def timed(fn, repeats):
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(out)
 
 
 def instances(rng, kind, n):
@@ -75,15 +66,15 @@ def main() -> None:
     for kind in ("random", "concave", "chute-cost"):
         for budget in (10, 30, 187):
             qs = instances(rng, kind, 5)
-            dp = statistics.median(timed(lambda q=q: allocate(q, budget, "dp"), 20) for q in qs)
-            ort = statistics.median(timed(lambda q=q: allocate(q, budget, "ortools"), 1) for q in qs)
+            dp = statistics.median(median_ms(lambda q=q: allocate(q, budget, "dp"), 20) for q in qs)
+            ort = statistics.median(median_ms(lambda q=q: allocate(q, budget, "ortools"), 1) for q in qs)
             gap = max(abs(objective(q, allocate(q, budget)) - objective(q, allocate(q, budget, "ortools"))) for q in qs)
             print(f"{kind:>9s} {budget:>6d} {dp:>9.3f} {ort:>9.1f} {ort / dp:>7.0f}x  {gap:.1e}")
     # the trained model's states through a day: early steps have most of the floor free, later ones little
     picks = np.linspace(0, len(trained_q) - 1, 5).astype(int)
     qs, bs = trained_q[picks], trained_b[picks]
-    dp = statistics.median(timed(lambda q=q, b=b: allocate(q, int(b), "dp"), 20) for q, b in zip(qs, bs))
-    ort = statistics.median(timed(lambda q=q, b=b: allocate(q, int(b), "ortools"), 1) for q, b in zip(qs, bs))
+    dp = statistics.median(median_ms(lambda q=q, b=b: allocate(q, int(b), "dp"), 20) for q, b in zip(qs, bs))
+    ort = statistics.median(median_ms(lambda q=q, b=b: allocate(q, int(b), "ortools"), 1) for q, b in zip(qs, bs))
     gap = max(abs(objective(q, allocate(q, int(b))) - objective(q, allocate(q, int(b), "ortools"))) for q, b in zip(qs, bs))
     print(f"{'trained':>9s} {'day':>6s} {dp:>9.3f} {ort:>9.1f} {ort / dp:>7.0f}x  {gap:.1e}   (budgets {', '.join(str(int(b)) for b in bs)})")
     B = 64
@@ -94,10 +85,10 @@ def main() -> None:
         else:
             q = instances(rng, kind, B)
             budgets = rng.integers(0, 188, B)
-        one_ort = statistics.median(timed(lambda i=i: allocate(q[i], int(budgets[i]), "ortools"), 1) for i in range(8))
-        batch_actions = timed(lambda: allocate_batch(q, budgets), 5) / B
-        batch_values64 = timed(lambda: best_values(q, budgets), 5) / B
-        batch_values32 = timed(lambda: best_values(q, budgets, dtype=np.float32), 5) / B
+        one_ort = statistics.median(median_ms(lambda i=i: allocate(q[i], int(budgets[i]), "ortools"), 1) for i in range(8))
+        batch_actions = median_ms(lambda: allocate_batch(q, budgets), 5) / B
+        batch_values64 = median_ms(lambda: best_values(q, budgets), 5) / B
+        batch_values32 = median_ms(lambda: best_values(q, budgets, dtype=np.float32), 5) / B
         span = "budgets of the day's states" if kind == "trained" else "budgets 0..187"
         print(f"batched DP, {B} instances, {kind} Q, {span} (ms per instance; OR-Tools {one_ort:.1f} ms per instance)")
         print(f"  actions + values, float64 : {batch_actions:8.3f}   ({one_ort / batch_actions:5.0f}x OR-Tools)")

@@ -19,15 +19,7 @@ import numpy as np  # noqa: E402
 from chute_mapper.baselines import ReactivePolicy  # noqa: E402
 from chute_mapper.runner import run_day  # noqa: E402
 from sim_node.scenario import Scenario  # noqa: E402
-
-
-def median_ms(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(times)
+from timing import median_ms  # noqa: E402  (bench/ is the script's directory)
 
 
 def main() -> None:
