@@ -56,6 +56,25 @@ def _wait(cond, timeout, what):
     raise TimeoutError(f"timed out after {timeout} s waiting for {what}")
 
 
+def _day_client(ros, ready, what):
+    """A client of the sim's start_day service, once the service is up and ``ready()`` holds."""
+    from chute_mapper import topics as T
+    from std_srvs.srv import Trigger
+
+    client = ros.create_client(Trigger, T.START_DAY_SERVICE)
+    assert client.wait_for_service(timeout_sec=30)
+    _wait(ready, 30, what)
+    return client
+
+
+def _start_day(client, what="start_day"):
+    from std_srvs.srv import Trigger
+
+    fut = client.call_async(Trigger.Request())
+    _wait(fut.done, 30, what)
+    return fut.result()
+
+
 @pytest.fixture(scope="module")
 def lockstep_run(tmp_path_factory):
     """One large-scale lockstep day with the shipped model, recorded: the launcher as a user runs it."""
@@ -143,7 +162,6 @@ def _start(name, exe, params, env, run_dir):
 
 def test_killing_the_mapper_mid_day_falls_back_and_a_restarted_mapper_is_used_again(ros, tmp_path):
     from chute_mapper import topics as T
-    from std_srvs.srv import Trigger
 
     env = ros_env(DOMAIN, tmp_path / "ros_log")
     outcomes, metrics = [], []
@@ -155,12 +173,8 @@ def test_killing_the_mapper_mid_day_falls_back_and_a_restarted_mapper_is_used_ag
     try:
         sim.wait_ready(60)
         mapper.wait_ready(60)
-        client = ros.create_client(Trigger, T.START_DAY_SERVICE)
-        assert client.wait_for_service(timeout_sec=30)
-        _wait(lambda: ros.count_subscribers(T.FLOOR_STATE) >= 1, 30, "the mapper to subscribe")
-        fut = client.call_async(Trigger.Request())
-        _wait(fut.done, 30, "start_day")
-        assert fut.result().success
+        client = _day_client(ros, lambda: ros.count_subscribers(T.FLOOR_STATE) >= 1, "the mapper to subscribe")
+        assert _start_day(client).success
         _wait(lambda: len(outcomes) >= 25, 60, "25 steps")
         mapper.kill()  # SIGKILL, mid-day
         killed_at = len(outcomes)
@@ -188,7 +202,6 @@ def test_sigkill_of_the_recorder_loses_about_the_last_second_and_recover_repairs
 
     from chute_mapper import topics as T
     from chute_mapper.bagfile import BagError, info, recover
-    from std_srvs.srv import Trigger
 
     env = ros_env(DOMAIN, tmp_path / "ros_log")
     states, metrics = [], []
@@ -200,11 +213,8 @@ def test_sigkill_of_the_recorder_loses_about_the_last_second_and_recover_repairs
     try:
         rec.wait_ready(60)
         sim.wait_ready(60)
-        client = ros.create_client(Trigger, T.START_DAY_SERVICE)
-        assert client.wait_for_service(timeout_sec=30)
-        _wait(lambda: ros.count_subscribers(T.FLOOR_STATE) >= 2, 30, "the recorder to subscribe")
-        fut = client.call_async(Trigger.Request())
-        _wait(fut.done, 30, "start_day")
+        client = _day_client(ros, lambda: ros.count_subscribers(T.FLOOR_STATE) >= 2, "the recorder to subscribe")
+        _start_day(client)
         _wait(lambda: len(states) >= 80, 60, "80 steps")
         rec.kill()  # SIGKILL: no chance to close the bag
         sent_before_kill = len(states)
@@ -280,7 +290,6 @@ def test_the_mapper_refuses_a_model_for_another_floor(tmp_path):
 
 def test_the_sim_ignores_stale_duplicate_and_infeasible_answers(ros, tmp_path):
     from chute_mapper import topics as T
-    from std_srvs.srv import Trigger
 
     env = ros_env(DOMAIN, tmp_path / "ros_log")
     pub = ros.create_publisher(T.message_class(T.TYPES[T.ASSIGNMENT]), T.ASSIGNMENT, T.qos(T.ASSIGNMENT))
@@ -309,15 +318,11 @@ def test_the_sim_ignores_stale_duplicate_and_infeasible_answers(ros, tmp_path):
     sim = _start("sim", "sim_node", {"scenario": "simplified", "assignment_timeout_s": 0.5, "fallback": "none"}, env, tmp_path)
     try:
         sim.wait_ready(60)
-        client = ros.create_client(Trigger, T.START_DAY_SERVICE)
-        assert client.wait_for_service(timeout_sec=30)
-        _wait(lambda: ros.count_publishers(T.FLOOR_STATE) >= 1 and ros.count_subscribers(T.ASSIGNMENT) >= 1, 30, "the sim to connect")
-        time.sleep(0.5)
-        fut = client.call_async(Trigger.Request())
-        _wait(fut.done, 30, "start_day")
+        # our own endpoints matched to the sim's (not just the graph), as the sim itself waits for a mapper's
+        client = _day_client(ros, lambda: s1.get_publisher_count() >= 1 and pub.get_subscription_count() >= 1, "the sim to connect")
+        _start_day(client)
         _wait(lambda: len(metrics) >= 1, 60, "the end of the day")
-        fut2 = client.call_async(Trigger.Request())
-        _wait(fut2.done, 30, "the second start_day")
+        _start_day(client, "the second start_day")
     finally:
         sim.stop()
         ros.destroy_subscription(s1)
