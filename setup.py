@@ -17,6 +17,7 @@ setup(
     package_data={
         "sim_node": ["scenarios/*.yaml"],
         "chute_mapper": ["models/*/*"],
+        "chute_mapper.learning.training": ["defaults/*.yaml"],
     },
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
@@ -34,8 +35,8 @@ setup(
         "console_scripts": [
             "chute-mapper = chute_mapper.cli:main",
             "sim_node = sim_node.node:main",
-            "mapper_node = chute_mapper.mapper_node:main",
-            "recorder = chute_mapper.recorder_node:main",
+            "mapper_node = chute_mapper.ros.mapper_node:main",
+            "recorder = chute_mapper.ros.recorder_node:main",
         ],
     },
 )

@@ -17,7 +17,7 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 import numpy as np  # noqa: E402
 
-from chute_mapper.allocation import allocate, allocate_batch, best_values, objective  # noqa: E402
+from chute_mapper.mapping.allocation import allocate, allocate_batch, best_values, objective  # noqa: E402
 from timing import median_ms  # noqa: E402  (bench/ is the script's directory)
 
 N, A1 = 120, 11
@@ -37,7 +37,7 @@ def trained_instances(n: int) -> tuple[np.ndarray, np.ndarray]:
     import torch
 
     from chute_mapper.cli import default_model_dir
-    from chute_mapper.model_io import load_model
+    from chute_mapper.learning.model_io import load_model
     from sim_node.scenario import Scenario
 
     sc = Scenario.load("large_scale")

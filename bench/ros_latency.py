@@ -30,7 +30,7 @@ ECHO = r'''
 import signal, sys, rclpy
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Int32MultiArray
-from chute_mapper import topics as T
+from sim_node import topics as T
 rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
 stop = []
 signal.signal(signal.SIGINT, lambda *_: stop.append(1)); signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
@@ -72,8 +72,8 @@ def main() -> int:
         print(r.stdout + r.stderr)
         return 1
     out = json.loads(r.stdout[r.stdout.index("{"):])
-    from chute_mapper import topics as T
-    from chute_mapper.bagfile import messages
+    from sim_node import topics as T
+    from chute_mapper.bag.bagfile import messages
 
     lat = [float(T.parse_table(m)["latency_ms"][0]) for _, _, _, m in messages(out["bag"], [T.MAPPER_LATENCY])]
     clocks = sorted(t for _, _, t, _ in messages(out["bag"], [T.CLOCK]))

@@ -16,8 +16,8 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 import numpy as np  # noqa: E402
 
-from chute_mapper.baselines import ReactivePolicy  # noqa: E402
-from chute_mapper.runner import run_day  # noqa: E402
+from chute_mapper.mapping.baselines import ReactivePolicy  # noqa: E402
+from chute_mapper.mapping.runner import run_day  # noqa: E402
 from sim_node.scenario import Scenario  # noqa: E402
 from timing import median_ms  # noqa: E402  (bench/ is the script's directory)
 

@@ -18,10 +18,10 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 from sim_node.scenario import Scenario  # noqa: E402
 
-from chute_mapper.training.cb import train_cb  # noqa: E402
-from chute_mapper.training.config import default_train_config  # noqa: E402
-from chute_mapper.training.groups import BanditGroups, EpisodeGroups, ExhaustiveGroups, RandomGroups  # noqa: E402
-from chute_mapper.training.loop import reward_scale, train_vdn  # noqa: E402
+from chute_mapper.learning.training.cb import train_cb  # noqa: E402
+from chute_mapper.learning.training.config import default_train_config  # noqa: E402
+from chute_mapper.learning.training.groups import BanditGroups, EpisodeGroups, ExhaustiveGroups, RandomGroups  # noqa: E402
+from chute_mapper.learning.training.loop import reward_scale, train_vdn  # noqa: E402
 
 
 def timed(fn):

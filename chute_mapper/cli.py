@@ -18,9 +18,9 @@ from typing import Sequence
 from sim_node.config import ConfigError
 from sim_node.scenario import Scenario
 
-from .baselines import BASELINES, ForecastStaticPolicy, forecast_distribution, make_baseline
-from .model_io import ModelError
-from .runner import RunResult, simulate
+from chute_mapper.mapping.baselines import BASELINES, ForecastStaticPolicy, forecast_distribution, make_baseline
+from chute_mapper.learning.model_io import ModelError
+from chute_mapper.mapping.runner import RunResult, simulate
 
 METRIC_COLUMNS = (
     ("recirculation_rate", "recirc rate", lambda v: f"{100 * v:8.2f}%"),
@@ -101,14 +101,14 @@ def default_model_dir(scenario_name: str) -> Path:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from .training.config import default_train_config, load_train_config
-    from .training.loop import reward_scale
-    from .training.train import parse_groups, train
+    from chute_mapper.learning.training.config import default_train_config, load_train_config
+    from chute_mapper.learning.training.loop import reward_scale
+    from chute_mapper.learning.training.train import parse_groups, train
 
     seed_transitions, extra = None, None
     if args.from_bags:
-        from .bagfile import BagError
-        from .training.offline import load_recorded, transitions
+        from chute_mapper.bag.bagfile import BagError
+        from chute_mapper.learning.training.offline import load_recorded, transitions
 
         try:
             data = load_recorded(args.from_bags, args.grouping, strict=args.strict)
@@ -159,10 +159,10 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from .evaluation import evaluate, summarise
-    from .learned_policy import load_policy
-    from .plots import bars_by_group
-    from .training.train import parse_groups
+    from chute_mapper.mapping.evaluation import evaluate, summarise
+    from chute_mapper.learning.learned_policy import load_policy
+    from chute_mapper.reports.plots import bars_by_group
+    from chute_mapper.learning.training.train import parse_groups
 
     scenario = _load_scenario(args.scenario)
     cfg = scenario.config.floor
@@ -239,7 +239,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_bag_info(args: argparse.Namespace) -> int:
-    from .bagfile import BagError, info
+    from chute_mapper.bag.bagfile import BagError, info
 
     try:
         i = info(args.bag)
@@ -266,7 +266,7 @@ def cmd_bag_info(args: argparse.Namespace) -> int:
 
 
 def cmd_bag_recover(args: argparse.Namespace) -> int:
-    from .bagfile import BagError, recover
+    from chute_mapper.bag.bagfile import BagError, recover
 
     try:
         rep = recover(args.bag, args.out)
@@ -280,7 +280,7 @@ def cmd_bag_recover(args: argparse.Namespace) -> int:
 
 def describe_message(topic: str, msg, width: int) -> str:
     """A readable rendering of a contract message (what `ros2 topic echo` would show, condensed)."""
-    from . import topics as T
+    from sim_node import topics as T
 
     kind = T.TYPES.get(topic, "")
     if kind.endswith("MultiArray"):
@@ -307,8 +307,8 @@ def describe_message(topic: str, msg, width: int) -> str:
 def cmd_bag_echo(args: argparse.Namespace) -> int:
     import datetime as dt
 
-    from . import topics as T
-    from .bagfile import BagError, messages
+    from sim_node import topics as T
+    from chute_mapper.bag.bagfile import BagError, messages
 
     try:
         n = 0

@@ -41,8 +41,8 @@ def parse_args(argv=None):
 
 
 def open_loop(args) -> int:
-    from chute_mapper import topics as T
-    from chute_mapper.bagfile import BagError, messages
+    from sim_node import topics as T
+    from chute_mapper.bag.bagfile import BagError, messages
 
     try:
         info_text, states, recorded = None, [], {}
@@ -128,13 +128,13 @@ def open_loop(args) -> int:
 
 
 def closed_loop(args) -> int:
-    from chute_mapper.bagfile import BagError
-    from chute_mapper.baselines import BASELINES, ForecastStaticPolicy, make_baseline
+    from chute_mapper.bag.bagfile import BagError
+    from chute_mapper.mapping.baselines import BASELINES, ForecastStaticPolicy, make_baseline
     from chute_mapper.cli import default_model_dir, format_table
-    from chute_mapper.learned_policy import load_policy
-    from chute_mapper.model_io import ModelError
-    from chute_mapper.recorded import read_days
-    from chute_mapper.runner import policy_seed
+    from chute_mapper.learning.learned_policy import load_policy
+    from chute_mapper.learning.model_io import ModelError
+    from chute_mapper.bag.recorded import read_days
+    from chute_mapper.mapping.runner import policy_seed
     from sim_node.scenario import Scenario
 
     try:

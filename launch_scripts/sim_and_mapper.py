@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from chute_mapper import topics as T
+    from sim_node import topics as T
     from chute_mapper.cli import format_table
 
     stop = {"flag": False}

@@ -26,8 +26,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .config import FloorConfig
-from .induction import DayNoise, GroupSet, arrivals as draw_arrivals
+from sim_node.config import FloorConfig
+from sim_node.induction import DayNoise, GroupSet, arrivals as draw_arrivals
 
 INT = np.int64
 

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import HistoryConfig
-from .induction import GroupSet, InductionDistribution, saa
+from sim_node.config import HistoryConfig
+from sim_node.induction import GroupSet, InductionDistribution, saa
 
 WEEKS_PER_YEAR = 52  # ISO years 2021-2024 have 52 weeks each
 

@@ -26,9 +26,9 @@ import rclpy
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
-from chute_mapper import topics as T
-from chute_mapper.baselines import ReactivePolicy
-from chute_mapper.node_runtime import StopFlag, node_process, run_main
+from sim_node import topics as T
+from chute_mapper.mapping.baselines import ReactivePolicy
+from sim_node.node_runtime import StopFlag, node_process, run_main
 from sim_node.config import ConfigError
 from sim_node.floor import FEATURE_NAMES, InfeasibleActionError, validate_actions
 from sim_node.scenario import Scenario

@@ -14,8 +14,8 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from .floor import FEATURE_NAMES, Floor, InfeasibleActionError
-from .scenario import Scenario
+from sim_node.floor import FEATURE_NAMES, Floor, InfeasibleActionError
+from sim_node.scenario import Scenario
 
 
 class ChuteMappingParallelEnv(ParallelEnv):

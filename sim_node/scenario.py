@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import ScenarioConfig, load_scenario
-from .floor import Floor, FloorDynamics
-from .history import SyntheticHistory
-from .induction import GroupSet, InductionDistribution, normal_destination_probabilities
+from sim_node.config import ScenarioConfig, load_scenario
+from sim_node.floor import Floor, FloorDynamics
+from sim_node.history import SyntheticHistory
+from sim_node.induction import GroupSet, InductionDistribution, normal_destination_probabilities
 
 
 class Scenario:

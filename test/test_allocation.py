@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from hypothesis.extra.numpy import arrays
 
-from chute_mapper.allocation import AllocationError, allocate, allocate_batch, best_values, objective
+from chute_mapper.mapping.allocation import AllocationError, allocate, allocate_batch, best_values, objective
 
 
 def _brute(q, budget):
@@ -136,7 +136,7 @@ def test_every_assignment_respects_the_chute_budget(q, budget):
 
 
 def test_a_batch_split_by_budget_width_gives_every_instance_its_own_answer():
-    from chute_mapper.allocation import _width_groups
+    from chute_mapper.mapping.allocation import _width_groups
 
     rng = np.random.default_rng(11)
     q = rng.normal(size=(60, 30, 11))

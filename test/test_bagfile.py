@@ -7,8 +7,8 @@ import pytest
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Int32MultiArray, MultiArrayDimension, String
 
-from chute_mapper.bagfile import BagError, BagWriter, info, messages, read_metadata, recover
-from chute_mapper.msgdefs import MessageDefinitionError, definition
+from chute_mapper.bag.bagfile import BagError, BagWriter, info, messages, read_metadata, recover
+from chute_mapper.bag.msgdefs import MessageDefinitionError, definition
 
 
 def _table(i, n=50):

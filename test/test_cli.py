@@ -21,8 +21,8 @@ def test_simulate_prints_per_day_and_mean(capsys):
 
 
 def test_simulate_json_matches_in_process_run(capsys, simplified):
-    from chute_mapper.baselines import ReactivePolicy
-    from chute_mapper.runner import simulate
+    from chute_mapper.mapping.baselines import ReactivePolicy
+    from chute_mapper.mapping.runner import simulate
 
     assert main(["simulate", "--scenario", "simplified", "--policy", "reactive", "--group", "5", "--days", "2", "--seed", "9", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from chute_mapper.baselines import RandomPolicy, ReactivePolicy
+from chute_mapper.mapping.baselines import RandomPolicy, ReactivePolicy
 from sim_node.config import FloorConfig
 from sim_node.floor import FEATURE_NAMES, Floor, FloorDynamics, InfeasibleActionError
 from sim_node.induction import GroupSet, InductionDistribution

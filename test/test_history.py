@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from scipy.optimize import nnls
 
-from chute_mapper.baselines import forecast_distribution, make_baseline
-from chute_mapper.runner import run_day
+from chute_mapper.mapping.baselines import forecast_distribution, make_baseline
+from chute_mapper.mapping.runner import run_day
 from sim_node.history import group_labels, group_of, week_blocks
 
 

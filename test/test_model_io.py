@@ -4,9 +4,9 @@ import dataclasses
 import pytest
 import torch
 
-from chute_mapper.learned_policy import VDNPolicy, load_policy
-from chute_mapper.model_io import ModelError, floor_signature, load_model, read_manifest, save_model
-from chute_mapper.qnet import NetShape, SharedQNet
+from chute_mapper.learning.learned_policy import VDNPolicy, load_policy
+from chute_mapper.learning.model_io import ModelError, floor_signature, load_model, read_manifest, save_model
+from chute_mapper.learning.qnet import NetShape, SharedQNet
 from sim_node.floor import FEATURE_NAMES
 
 

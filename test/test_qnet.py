@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from chute_mapper.qnet import BanditNet, NetShape, SharedQNet, joint_q
+from chute_mapper.learning.qnet import BanditNet, NetShape, SharedQNet, joint_q
 
 
 def test_one_shared_network_scores_every_agent():

@@ -58,7 +58,7 @@ def _wait(cond, timeout, what):
 
 def _day_client(ros, ready, what):
     """A client of the sim's start_day service, once the service is up and ``ready()`` holds."""
-    from chute_mapper import topics as T
+    from sim_node import topics as T
     from std_srvs.srv import Trigger
 
     client = ros.create_client(Trigger, T.START_DAY_SERVICE)
@@ -89,8 +89,8 @@ def lockstep_run(tmp_path_factory):
 
 def test_a_lockstep_day_over_ros_equals_the_in_process_day(lockstep_run, large_scale):
     from chute_mapper.cli import default_model_dir
-    from chute_mapper.learned_policy import VDNPolicy
-    from chute_mapper.runner import run_day
+    from chute_mapper.learning.learned_policy import VDNPolicy
+    from chute_mapper.mapping.runner import run_day
 
     out, _ = lockstep_run
     ros_day = out["days"][0]
@@ -122,7 +122,7 @@ def test_the_bag_opens_in_rosbags_with_the_published_counts(lockstep_run):
 
 
 def test_bag_log_times_are_simulated_time(lockstep_run):
-    from chute_mapper import bagfile
+    from chute_mapper.bag import bagfile
 
     _, run_dir = lockstep_run
     info = bagfile.info(run_dir / "bag")
@@ -161,7 +161,7 @@ def _start(name, exe, params, env, run_dir):
 
 
 def test_killing_the_mapper_mid_day_falls_back_and_a_restarted_mapper_is_used_again(ros, tmp_path):
-    from chute_mapper import topics as T
+    from sim_node import topics as T
 
     env = ros_env(DOMAIN, tmp_path / "ros_log")
     outcomes, metrics = [], []
@@ -200,8 +200,8 @@ def test_killing_the_mapper_mid_day_falls_back_and_a_restarted_mapper_is_used_ag
 def test_sigkill_of_the_recorder_loses_about_the_last_second_and_recover_repairs_the_bag(ros, tmp_path):
     from rosbags.highlevel import AnyReader
 
-    from chute_mapper import topics as T
-    from chute_mapper.bagfile import BagError, info, recover
+    from sim_node import topics as T
+    from chute_mapper.bag.bagfile import BagError, info, recover
 
     env = ros_env(DOMAIN, tmp_path / "ros_log")
     states, metrics = [], []
@@ -238,7 +238,7 @@ def test_sigkill_of_the_recorder_loses_about_the_last_second_and_recover_repairs
 def test_ctrl_c_stops_the_launcher_cleanly_and_leaves_a_valid_bag(tmp_path):
     import signal
 
-    from chute_mapper.bagfile import info
+    from chute_mapper.bag.bagfile import info
 
     cmd = [PY, str(LAUNCHER), "--scenario", "large_scale", "--mode", "realtime", "--step-period", "0.05",
            "--run-dir", str(tmp_path), "--domain", str(DOMAIN)]
@@ -289,7 +289,7 @@ def test_the_mapper_refuses_a_model_for_another_floor(tmp_path):
 
 
 def test_the_sim_ignores_stale_duplicate_and_infeasible_answers(ros, tmp_path):
-    from chute_mapper import topics as T
+    from sim_node import topics as T
 
     env = ros_env(DOMAIN, tmp_path / "ros_log")
     pub = ros.create_publisher(T.message_class(T.TYPES[T.ASSIGNMENT]), T.ASSIGNMENT, T.qos(T.ASSIGNMENT))

@@ -5,9 +5,9 @@ from pathlib import Path
 import pytest
 
 from chute_mapper.cli import default_model_dir
-from chute_mapper.model_io import load_model
-from chute_mapper.recorded import read_days
-from chute_mapper.training.offline import load_recorded
+from chute_mapper.learning.model_io import load_model
+from chute_mapper.bag.recorded import read_days
+from chute_mapper.learning.training.offline import load_recorded
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -8,12 +8,12 @@ import yaml
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
-from chute_mapper import topics as T
-from chute_mapper.bagfile import BagError, BagWriter
-from chute_mapper.baselines import ReactivePolicy
-from chute_mapper.recorded import read_days
-from chute_mapper.training.loop import reward_scale
-from chute_mapper.training.offline import load_recorded, transitions, week_label
+from sim_node import topics as T
+from chute_mapper.bag.bagfile import BagError, BagWriter
+from chute_mapper.mapping.baselines import ReactivePolicy
+from chute_mapper.bag.recorded import read_days
+from chute_mapper.learning.training.loop import reward_scale
+from chute_mapper.learning.training.offline import load_recorded, transitions, week_label
 from sim_node.floor import FEATURE_NAMES
 
 

@@ -7,17 +7,17 @@ import numpy as np
 import pytest
 import torch
 
-from chute_mapper.allocation import allocate, objective
+from chute_mapper.mapping.allocation import allocate, objective
 from chute_mapper.cli import main
-from chute_mapper.model_io import load_model, read_manifest
-from chute_mapper.qnet import NetShape, SharedQNet
-from chute_mapper.training.config import ConfigError, TrainConfig, default_train_config, load_train_config
-from chute_mapper.training.controller import VDNController
-from chute_mapper.training.groups import BanditGroups, ExhaustiveGroups
-from chute_mapper.training.learner import VDNLearner
-from chute_mapper.training.loop import reward_scale, train_vdn
-from chute_mapper.training.groups import EpisodeGroups
-from chute_mapper.training.train import parse_groups, train
+from chute_mapper.learning.model_io import load_model, read_manifest
+from chute_mapper.learning.qnet import NetShape, SharedQNet
+from chute_mapper.learning.training.config import ConfigError, TrainConfig, default_train_config, load_train_config
+from chute_mapper.learning.training.controller import VDNController
+from chute_mapper.learning.training.groups import BanditGroups, ExhaustiveGroups
+from chute_mapper.learning.training.learner import VDNLearner
+from chute_mapper.learning.training.loop import reward_scale, train_vdn
+from chute_mapper.learning.training.groups import EpisodeGroups
+from chute_mapper.learning.training.train import parse_groups, train
 from sim_node.floor import FEATURE_NAMES
 
 
@@ -92,7 +92,7 @@ def test_exhaustive_selection_commits_the_true_worst_group(simplified, large_sca
 
 
 def test_bandit_selection_is_the_argmin_of_q_cb(simplified):
-    from chute_mapper.qnet import BanditNet
+    from chute_mapper.learning.qnet import BanditNet
 
     cfg = simplified.config.floor
     cb = BanditNet(NetShape(cfg.n_destinations, len(FEATURE_NAMES), cfg.action_max + 1, 4, (8,)), 9)

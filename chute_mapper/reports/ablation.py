@@ -15,12 +15,12 @@ import numpy as np
 
 from sim_node.scenario import Scenario
 
-from ..baselines import ForecastStaticPolicy, ReactivePolicy
-from ..evaluation import evaluate, summarise
-from ..learned_policy import load_policy
-from ..model_io import read_manifest
-from ..training.config import default_train_config
-from ..training.train import train
+from chute_mapper.mapping.baselines import ForecastStaticPolicy, ReactivePolicy
+from chute_mapper.mapping.evaluation import evaluate, summarise
+from chute_mapper.learning.learned_policy import load_policy
+from chute_mapper.learning.model_io import read_manifest
+from chute_mapper.learning.training.config import default_train_config
+from chute_mapper.learning.training.train import train
 
 COMMAND = ".venv/bin/python -m chute_mapper.reports.ablation --runs runs/ablation --out docs"
 

@@ -16,8 +16,8 @@ from scipy.optimize import nnls
 from sim_node.floor import FloorDynamics
 from sim_node.scenario import Scenario
 
-from ..baselines import forecast_distribution, make_baseline
-from ..runner import simulate
+from chute_mapper.mapping.baselines import forecast_distribution, make_baseline
+from chute_mapper.mapping.runner import simulate
 
 COMMAND = ".venv/bin/python -m chute_mapper.reports.baselines --days {days} --out docs/baselines.md"
 

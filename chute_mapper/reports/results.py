@@ -22,14 +22,14 @@ import numpy as np
 from sim_node.induction import GroupSet
 from sim_node.scenario import Scenario
 
-from ..baselines import ForecastStaticPolicy, ReactivePolicy
-from ..evaluation import GroupResult, evaluate, summarise
-from ..learned_policy import GroupSpecificPolicy, VDNPolicy, load_policy
-from ..model_io import load_model, read_manifest
-from ..plots import bars_by_group, lines
-from ..training.cb import evaluate_cb
-from ..training.config import default_train_config
-from ..training.train import train
+from chute_mapper.mapping.baselines import ForecastStaticPolicy, ReactivePolicy
+from chute_mapper.mapping.evaluation import GroupResult, evaluate, summarise
+from chute_mapper.learning.learned_policy import GroupSpecificPolicy, VDNPolicy, load_policy
+from chute_mapper.learning.model_io import load_model, read_manifest
+from chute_mapper.reports.plots import bars_by_group, lines
+from chute_mapper.learning.training.cb import evaluate_cb
+from chute_mapper.learning.training.config import default_train_config
+from chute_mapper.learning.training.train import train
 
 COMMAND = ".venv/bin/python -m chute_mapper.reports.results --runs runs/report --out docs"
 

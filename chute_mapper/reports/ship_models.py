@@ -16,8 +16,8 @@ from pathlib import Path
 
 from sim_node.scenario import Scenario
 
-from ..model_io import MANIFEST, WEIGHTS, load_model, read_manifest
-from ..training.train import summary
+from chute_mapper.learning.model_io import MANIFEST, WEIGHTS, load_model, read_manifest
+from chute_mapper.learning.training.train import summary
 
 PACKAGE_MODELS = Path(__file__).resolve().parents[1] / "models"
 

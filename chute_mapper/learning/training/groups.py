@@ -23,7 +23,7 @@ import torch
 
 from sim_node.floor import Floor, StepOutcome, state_features
 
-from ..qnet import BanditNet
+from chute_mapper.learning.qnet import BanditNet
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ import numpy as np
 
 from sim_node.floor import DayMetrics, Floor
 
-from .policy import Policy
+from chute_mapper.mapping.policy import Policy
 
 
 def day_seed(seed: int, day: int) -> list[int]:

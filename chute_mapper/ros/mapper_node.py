@@ -19,10 +19,10 @@ import torch
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from . import topics as T
-from .allocation import allocate
-from .model_io import ModelError, check_fits, load_model
-from .node_runtime import node_process, run_main
+from sim_node import topics as T
+from chute_mapper.mapping.allocation import allocate
+from chute_mapper.learning.model_io import ModelError, check_fits, load_model
+from sim_node.node_runtime import node_process, run_main
 from sim_node.config import ConfigError
 
 PARAMS = {"model": "default", "solver": "dp", "torch_threads": 1}

@@ -22,8 +22,8 @@ from safetensors.torch import load_file, save_file
 from sim_node.config import FloorConfig
 from sim_node.floor import FEATURE_NAMES
 
-from . import __version__
-from .qnet import BanditNet, NetShape, SharedQNet
+from chute_mapper import __version__
+from chute_mapper.learning.qnet import BanditNet, NetShape, SharedQNet
 
 FORMAT = "chute_mapper.model/1"
 WEIGHTS = "weights.safetensors"

@@ -18,9 +18,9 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
-from . import topics as T
-from .bagfile import BagError, BagWriter
-from .node_runtime import node_process, run_main
+from sim_node import topics as T
+from chute_mapper.bag.bagfile import BagError, BagWriter
+from sim_node.node_runtime import node_process, run_main
 
 PARAMS = {"output": "", "topics": list(T.RECORDED), "flush_period_s": 1.0}
 

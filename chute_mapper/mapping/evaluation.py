@@ -10,8 +10,8 @@ import numpy as np
 
 from sim_node.floor import DayMetrics, Floor
 
-from .policy import Policy
-from .runner import run_day
+from chute_mapper.mapping.policy import Policy
+from chute_mapper.mapping.runner import run_day
 
 METRICS = ("recirculation_rate", "throughput", "recirculation_amount", "missed_departure", "chutes_assigned", "total_reward")
 

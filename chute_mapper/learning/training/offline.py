@@ -22,9 +22,9 @@ from sim_node.history import WEEKS_PER_YEAR, week_blocks
 from sim_node.induction import GroupSet, saa
 from sim_node.scenario import Scenario
 
-from ..bagfile import BagError
-from ..recorded import RecordedDay, find_bags, read_days
-from ..topics import observation_from_table
+from chute_mapper.bag.bagfile import BagError
+from chute_mapper.bag.recorded import RecordedDay, find_bags, read_days
+from sim_node.topics import observation_from_table
 
 
 @dataclass

@@ -17,9 +17,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..allocation import allocate_batch, best_values
-from ..qnet import SharedQNet, joint_q
-from .config import TrainConfig
+from chute_mapper.mapping.allocation import allocate_batch, best_values
+from chute_mapper.learning.qnet import SharedQNet, joint_q
+from chute_mapper.learning.training.config import TrainConfig
 
 
 class VDNLearner:

@@ -26,7 +26,7 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from .msgdefs import definition
+from chute_mapper.bag.msgdefs import definition
 
 ROS_DISTRO = "jazzy"
 METADATA_VERSION = 9

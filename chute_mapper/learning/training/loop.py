@@ -18,14 +18,14 @@ from tqdm import tqdm
 from sim_node.floor import FEATURE_NAMES
 from sim_node.scenario import Scenario
 
-from ..evaluation import evaluate, summarise
-from ..learned_policy import VDNPolicy
-from ..qnet import NetShape, SharedQNet
-from .config import TrainConfig
-from .controller import VDNController
-from .groups import ExhaustiveGroups, GroupSelector
-from .learner import VDNLearner
-from .replay import ReplayBuffer
+from chute_mapper.mapping.evaluation import evaluate, summarise
+from chute_mapper.learning.learned_policy import VDNPolicy
+from chute_mapper.learning.qnet import NetShape, SharedQNet
+from chute_mapper.learning.training.config import TrainConfig
+from chute_mapper.learning.training.controller import VDNController
+from chute_mapper.learning.training.groups import ExhaustiveGroups, GroupSelector
+from chute_mapper.learning.training.learner import VDNLearner
+from chute_mapper.learning.training.replay import ReplayBuffer
 
 TRAIN_SEED_TAG = 104729  # training days are [seed, TAG, episode]: never the same as a test day [seed, day]
 VALIDATION_SEED = 900001  # validation days for checkpoint selection: [VALIDATION_SEED, day]; tests use small seeds

@@ -17,8 +17,8 @@ import numpy as np
 
 from sim_node.config import ScenarioConfig
 
-from . import topics as T
-from .bagfile import BagError, messages
+from sim_node import topics as T
+from chute_mapper.bag.bagfile import BagError, messages
 
 
 @dataclass

@@ -17,7 +17,7 @@ from sim_node.config import FloorConfig
 from sim_node.floor import FloorObservation
 from sim_node.induction import InductionDistribution
 
-from .policy import Policy, take_top_units
+from chute_mapper.mapping.policy import Policy, take_top_units
 
 
 def static_targets(cfg: FloorConfig, forecast: InductionDistribution) -> np.ndarray:

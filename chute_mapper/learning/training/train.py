@@ -21,13 +21,13 @@ from typing import Sequence
 from sim_node.config import ConfigError
 from sim_node.scenario import Scenario
 
-from ..evaluation import evaluate, summarise
-from ..learned_policy import VDNPolicy
-from ..model_io import ModelError, code_version, floor_signature, load_model, save_model
-from .cb import evaluate_cb, train_cb
-from .config import TrainConfig
-from .groups import BanditGroups, EpisodeGroups, ExhaustiveGroups, RandomGroups
-from .loop import reward_scale, train_vdn
+from chute_mapper.mapping.evaluation import evaluate, summarise
+from chute_mapper.learning.learned_policy import VDNPolicy
+from chute_mapper.learning.model_io import ModelError, code_version, floor_signature, load_model, save_model
+from chute_mapper.learning.training.cb import evaluate_cb, train_cb
+from chute_mapper.learning.training.config import TrainConfig
+from chute_mapper.learning.training.groups import BanditGroups, EpisodeGroups, ExhaustiveGroups, RandomGroups
+from chute_mapper.learning.training.loop import reward_scale, train_vdn
 
 ALGOS = ("marl", "group-marl", "cb", "drmarl")
 SELECTIONS = ("cb", "random", "exhaustive")

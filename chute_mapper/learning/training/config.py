@@ -87,7 +87,7 @@ class TrainConfig:
 
 
 def default_train_config(scenario_name: str) -> TrainConfig:
-    ref = resources.files("chute_mapper.training") / "defaults" / f"{scenario_name}.yaml"
+    ref = resources.files("chute_mapper.learning.training") / "defaults" / f"{scenario_name}.yaml"
     if not ref.is_file():
         return TrainConfig()
     with resources.as_file(ref) as path:

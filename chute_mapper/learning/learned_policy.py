@@ -10,10 +10,10 @@ import torch
 from sim_node.config import FloorConfig
 from sim_node.floor import FloorObservation
 
-from .allocation import allocate
-from .model_io import LoadedModel, load_group_specific, load_model, read_manifest
-from .policy import Policy
-from .qnet import SharedQNet
+from chute_mapper.mapping.allocation import allocate
+from chute_mapper.learning.model_io import LoadedModel, load_group_specific, load_model, read_manifest
+from chute_mapper.mapping.policy import Policy
+from chute_mapper.learning.qnet import SharedQNet
 
 
 class VDNPolicy(Policy):
@@ -27,7 +27,7 @@ class VDNPolicy(Policy):
     def load(path: str | Path, cfg: FloorConfig, solver: str = "dp") -> "VDNPolicy":
         m: LoadedModel = load_model(path, cfg)
         if m.manifest["kind"] != "vdn":
-            from .model_io import ModelError
+            from chute_mapper.learning.model_io import ModelError
 
             raise ModelError(f"{path} is a '{m.manifest['kind']}' model, not a chute-mapping (vdn) policy")
         return VDNPolicy(m.net, cfg, solver, name=m.manifest.get("name", Path(path).name))

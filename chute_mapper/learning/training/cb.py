@@ -22,11 +22,11 @@ from tqdm import tqdm
 from sim_node.floor import state_features
 from sim_node.scenario import Scenario
 
-from ..allocation import best_values
-from ..qnet import BanditNet, NetShape, SharedQNet
-from .config import TrainConfig
-from .controller import VDNController
-from .loop import net_shape, reward_scale
+from chute_mapper.mapping.allocation import best_values
+from chute_mapper.learning.qnet import BanditNet, NetShape, SharedQNet
+from chute_mapper.learning.training.config import TrainConfig
+from chute_mapper.learning.training.controller import VDNController
+from chute_mapper.learning.training.loop import net_shape, reward_scale
 
 CB_SEED_TAG = 130363
 EVAL_SEED_TAG = 7817

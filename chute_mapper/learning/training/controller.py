@@ -8,9 +8,9 @@ import torch
 from sim_node.config import FloorConfig
 from sim_node.floor import FloorObservation
 
-from ..allocation import allocate
-from ..baselines import RandomPolicy
-from ..qnet import SharedQNet
+from chute_mapper.mapping.allocation import allocate
+from chute_mapper.mapping.baselines import RandomPolicy
+from chute_mapper.learning.qnet import SharedQNet
 
 
 class VDNController:

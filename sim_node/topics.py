@@ -84,7 +84,7 @@ def qos(topic: str, depth: int | None = None):
 
 def bag_qos(topic: str) -> dict:
     """The same profile in rosbag2's metadata layout."""
-    from .bagfile import qos_profile
+    from chute_mapper.bag.bagfile import qos_profile
 
     if topic in LATCHED:
         return qos_profile(durability="transient_local", depth=100 if topic == DAY_METRICS else 1)
