@@ -36,12 +36,12 @@ def trained_instances(n: int) -> tuple[np.ndarray, np.ndarray]:
     """The shipped large-scale model's Q' and budgets at n states of days it runs itself."""
     import torch
 
-    from chute_mapper.cli import default_model_dir
+    from chute_mapper.learning.model_io import resolve_model
     from chute_mapper.learning.model_io import load_model
     from sim_node.scenario import Scenario
 
     sc = Scenario.load("large_scale")
-    net = load_model(default_model_dir("large_scale"), sc.config.floor).net
+    net = load_model(resolve_model("default", "large_scale"), sc.config.floor).net
     floor = sc.floor()
     qs, budgets = [], []
     day = 0

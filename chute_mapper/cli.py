@@ -11,37 +11,20 @@ import csv
 import json
 import shlex
 import sys
-from importlib import resources
 from pathlib import Path
 from typing import Sequence
 
 from sim_node.config import ConfigError
+from sim_node.errors import InputError
 from sim_node.scenario import Scenario
 
 from chute_mapper.mapping.baselines import BASELINES, ForecastStaticPolicy, forecast_distribution, make_baseline
-from chute_mapper.learning.model_io import ModelError
+from chute_mapper.learning.model_io import ModelError, resolve_model
+from chute_mapper.mapping.evaluation import format_table
 from chute_mapper.mapping.runner import RunResult, simulate
 
-METRIC_COLUMNS = (
-    ("recirculation_rate", "recirc rate", lambda v: f"{100 * v:8.2f}%"),
-    ("throughput", "throughput", lambda v: f"{v:10.1f}"),
-    ("recirculation_amount", "recirc amount", lambda v: f"{v:10.1f}"),
-    ("missed_departure", "missed", lambda v: f"{v:8.1f}"),
-    ("chutes_assigned", "chutes", lambda v: f"{v:8.1f}"),
-    ("fallback_steps", "fallbacks", lambda v: f"{v:5.1f}"),
-)
-
-
-class UsageError(Exception):
+class UsageError(InputError):
     """Bad input from the user; printed without a traceback."""
-
-
-def format_table(rows: list[tuple[str, dict]], first: str = "day") -> str:
-    head = f"{first:>14s} " + " ".join(f"{label:>13s}" for _, label, _ in METRIC_COLUMNS)
-    lines = [head, "-" * len(head)]
-    for name, m in rows:
-        lines.append(f"{name:>14s} " + " ".join(f"{fmt(m[key]):>13s}" for key, _, fmt in METRIC_COLUMNS))
-    return "\n".join(lines)
 
 
 def _load_scenario(name: str) -> Scenario:
@@ -89,15 +72,6 @@ def print_run(result: RunResult, scenario: Scenario, as_json: bool, extra: dict 
     rows = [(str(i), d.to_dict()) for i, d in enumerate(result.days)]
     rows.append(("mean", result.mean()))
     print(format_table(rows))
-
-
-def default_model_dir(scenario_name: str) -> Path:
-    """The shipped DRMARL (Q_CB) model of a preset scenario."""
-    ref = resources.files("chute_mapper") / "models" / scenario_name
-    path = Path(str(ref))
-    if not (path / "manifest.json").is_file():
-        raise UsageError(f"no shipped default model for scenario '{scenario_name}' (looked in {path})")
-    return path
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -173,7 +147,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     policies = []
     for spec in args.model or []:
-        path = default_model_dir(scenario.name) if spec == "default" else Path(spec)
+        path = resolve_model(spec, scenario.name)
         try:
             pol = load_policy(path, cfg, args.solver)
         except ModelError as exc:
@@ -428,7 +402,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--days must be >= 1, got {args.days}")
     try:
         return args.func(args)
-    except UsageError as exc:
+    except InputError as exc:  # UsageError, ConfigError, ModelError, BagError, TopicError
         print(f"chute-mapper: error: {exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # output piped into head & co.

@@ -130,7 +130,8 @@ def open_loop(args) -> int:
 def closed_loop(args) -> int:
     from chute_mapper.bag.bagfile import BagError
     from chute_mapper.mapping.baselines import BASELINES, ForecastStaticPolicy, make_baseline
-    from chute_mapper.cli import default_model_dir, format_table
+    from chute_mapper.learning.model_io import resolve_model
+    from chute_mapper.mapping.evaluation import format_table
     from chute_mapper.learning.learned_policy import load_policy
     from chute_mapper.learning.model_io import ModelError
     from chute_mapper.bag.recorded import read_days
@@ -148,7 +149,7 @@ def closed_loop(args) -> int:
         if args.policy in BASELINES:
             pol = ForecastStaticPolicy(cfg, scenario.groups, scenario.years(), "mixture") if args.policy == "static" else make_baseline(args.policy, cfg)
         else:
-            path = default_model_dir(scenario.name) if args.policy == "default" else Path(args.policy)
+            path = resolve_model(args.policy, scenario.name)
             pol = load_policy(path, cfg)
     except (ModelError, ValueError, Exception) as exc:  # noqa: BLE001 - every failure to get a policy is a usage error here
         print(f"replay: error: {exc}", file=sys.stderr)

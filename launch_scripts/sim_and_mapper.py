@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from sim_node import topics as T
-    from chute_mapper.cli import format_table
+    from chute_mapper.mapping.evaluation import format_table
 
     stop = {"flag": False}
     say_to = sys.stderr if args.json else sys.stdout  # with --json, stdout holds only the JSON

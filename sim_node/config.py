@@ -18,8 +18,10 @@ from typing import Any, Literal, TypeVar
 import dacite
 import yaml
 
+from sim_node.errors import InputError
 
-class ConfigError(ValueError):
+
+class ConfigError(InputError):
     """A configuration file or value is invalid; the message names the source and the field."""
 
 

@@ -19,6 +19,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
+from sim_node.errors import InputError
 from sim_node.config import FloorConfig, ScenarioConfig, from_mapping
 from sim_node.floor import DayMetrics, FloorObservation
 
@@ -61,7 +62,7 @@ INFO_FORMAT = "chute_mapper.floor_info/1"
 DAY_START_HOUR = 6  # the simulated floor opens at 06:00 (UTC) of the day's date
 
 
-class TopicError(ValueError):
+class TopicError(InputError):
     """A message does not follow the topic contract; the message says what is wrong."""
 
 

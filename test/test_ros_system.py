@@ -88,13 +88,13 @@ def lockstep_run(tmp_path_factory):
 
 
 def test_a_lockstep_day_over_ros_equals_the_in_process_day(lockstep_run, large_scale):
-    from chute_mapper.cli import default_model_dir
+    from chute_mapper.learning.model_io import resolve_model
     from chute_mapper.learning.learned_policy import VDNPolicy
     from chute_mapper.mapping.runner import run_day
 
     out, _ = lockstep_run
     ros_day = out["days"][0]
-    pol = VDNPolicy.load(default_model_dir("large_scale"), large_scale.config.floor)
+    pol = VDNPolicy.load(resolve_model("default", "large_scale"), large_scale.config.floor)
     local = run_day(large_scale.floor(), pol, group=20, seed=3, day=0).to_dict()
     assert ros_day["fallback_steps"] == 0 and ros_day["missing_assignments"] == 0
     for k, v in local.items():
@@ -272,11 +272,11 @@ def test_the_launcher_fails_when_a_node_fails(tmp_path):
 
 
 def test_the_mapper_refuses_a_model_for_another_floor(tmp_path):
-    from chute_mapper.cli import default_model_dir
+    from chute_mapper.learning.model_io import resolve_model
 
     env = ros_env(DOMAIN, tmp_path / "ros_log")
     sim = _start("sim", "sim_node", {"scenario": "simplified"}, env, tmp_path)
-    mapper = _start("mapper", "mapper_node", {"model": str(default_model_dir("large_scale"))}, env, tmp_path)
+    mapper = _start("mapper", "mapper_node", {"model": str(resolve_model("default", "large_scale"))}, env, tmp_path)
     try:
         sim.wait_ready(60)
         mapper.proc.wait(60)

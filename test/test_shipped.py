@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from chute_mapper.cli import default_model_dir
+from chute_mapper.learning.model_io import resolve_model
 from chute_mapper.learning.model_io import load_model
 from chute_mapper.bag.recorded import read_days
 from chute_mapper.learning.training.offline import load_recorded
@@ -15,13 +15,13 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.mark.parametrize("name", ["simplified", "large_scale"])
 def test_the_default_models_are_drmarl_with_q_cb_and_fit_their_floor(request, name):
     sc = request.getfixturevalue(name)
-    m = load_model(default_model_dir(name), sc.config.floor)
+    m = load_model(resolve_model("default", name), sc.config.floor)
     mf = m.manifest
     assert mf["kind"] == "vdn" and mf["algo"] == "drmarl" and mf["group_selection"] == "cb"
     assert mf["scenario"]["digest"] == sc.config.digest()
     assert mf["shipped"]["reproduce"].startswith("chute-mapper train --algo drmarl --group-selection cb")
     assert mf["evaluation"]["mean_recirculation_rate"] > 0
-    assert (default_model_dir(name) / "weights.safetensors").stat().st_size < 200_000
+    assert (resolve_model("default", name) / "weights.safetensors").stat().st_size < 200_000
 
 
 def test_the_shipped_bags_are_small_and_readable():

@@ -27,12 +27,13 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from chute_mapper.bag.msgdefs import definition
+from sim_node.errors import InputError
 
 ROS_DISTRO = "jazzy"
 METADATA_VERSION = 9
 
 
-class BagError(ValueError):
+class BagError(InputError):
     """A bag cannot be opened, read, or written; the message names the bag and what is wrong."""
 
 

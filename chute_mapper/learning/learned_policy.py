@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -16,29 +18,44 @@ from chute_mapper.mapping.policy import Policy
 from chute_mapper.learning.qnet import SharedQNet
 
 
+@dataclass(frozen=True)
+class Decision:
+    """One decision and where its time went (the mapper publishes both)."""
+
+    action: np.ndarray
+    qnet_ms: float
+    solve_ms: float
+
+
 class VDNPolicy(Policy):
     def __init__(self, net: SharedQNet, cfg: FloorConfig, solver: str = "dp", name: str = "vdn"):
         self.net = net.eval()
         self.cfg = cfg
         self.solver = solver
         self.name = name
+        self.manifest: dict | None = None  # set when loaded from a model directory
 
     @staticmethod
     def load(path: str | Path, cfg: FloorConfig, solver: str = "dp") -> "VDNPolicy":
-        m: LoadedModel = load_model(path, cfg)
-        if m.manifest["kind"] != "vdn":
-            from chute_mapper.learning.model_io import ModelError
-
-            raise ModelError(f"{path} is a '{m.manifest['kind']}' model, not a chute-mapping (vdn) policy")
-        return VDNPolicy(m.net, cfg, solver, name=m.manifest.get("name", Path(path).name))
+        m: LoadedModel = load_model(path, cfg, kind="vdn")
+        policy = VDNPolicy(m.net, cfg, solver, name=m.manifest.get("name", Path(path).name))
+        policy.manifest = m.manifest
+        return policy
 
     @torch.no_grad()
     def q_values(self, features: np.ndarray) -> np.ndarray:
         x = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))[None]
         return self.net(x)[0].double().numpy()
 
+    def decide(self, obs: FloorObservation) -> Decision:
+        t0 = time.perf_counter()
+        q = self.q_values(obs.features())
+        t1 = time.perf_counter()
+        action = allocate(q, obs.budget, self.solver)
+        return Decision(action, 1e3 * (t1 - t0), 1e3 * (time.perf_counter() - t1))
+
     def act(self, obs: FloorObservation) -> np.ndarray:
-        return allocate(self.q_values(obs.features()), obs.budget, self.solver)
+        return self.decide(obs).action
 
 
 class GroupSpecificPolicy(Policy):

@@ -12,6 +12,7 @@ import json
 import os
 import subprocess
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +21,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from sim_node.config import FloorConfig
+from sim_node.errors import InputError
 from sim_node.floor import FEATURE_NAMES
 
 from chute_mapper import __version__
@@ -31,7 +33,7 @@ MANIFEST = "manifest.json"
 KINDS = ("vdn", "cb", "group-specific")
 
 
-class ModelError(ValueError):
+class ModelError(InputError):
     """A model directory is missing, damaged, or does not fit the floor; the message says which and why."""
 
 
@@ -122,10 +124,28 @@ class LoadedModel:
     net: torch.nn.Module
 
 
-def load_model(path: str | Path, cfg: FloorConfig | None = None) -> LoadedModel:
-    """Load a VDN or CB model directory; with ``cfg``, also check that it fits that floor."""
+SHIPPED = "default"
+KIND_NAMES = {"vdn": "a chute-mapping (vdn) policy", "cb": "a Q_CB predictor (train one with --algo cb)",
+              "group-specific": "a set of group-specific models"}
+
+
+def resolve_model(spec: str | Path, scenario_name: str) -> Path:
+    """``default`` -> the shipped model of the scenario (ModelError if there is none); else the path given."""
+    if str(spec) != SHIPPED:
+        return Path(spec)
+    path = Path(str(resources.files("chute_mapper") / "models" / scenario_name))
+    if not (path / MANIFEST).is_file():
+        raise ModelError(f"no shipped default model for scenario '{scenario_name}' (looked in {path})")
+    return path
+
+
+def load_model(path: str | Path, cfg: FloorConfig | None = None, kind: str | None = None) -> LoadedModel:
+    """Load a VDN or CB model directory; with ``cfg``, also check that it fits that floor; with ``kind``,
+    that it is that kind of model."""
     path = Path(path)
     manifest = read_manifest(path)
+    if kind is not None and manifest["kind"] != kind:
+        raise ModelError(f"{path} is a '{manifest['kind']}' model, not {KIND_NAMES.get(kind, kind)}")
     if manifest["kind"] == "group-specific":
         raise ModelError(f"{path} holds one model per group; load it with load_group_specific")
     if cfg is not None:

@@ -45,3 +45,21 @@ def summarise(results: Sequence[GroupResult], key: str = "recirculation_rate") -
     v = np.array([r.mean(key) for r in results])
     worst = int(np.argmax(v)) if key in ("recirculation_rate", "recirculation_amount", "missed_departure") else int(np.argmin(v))
     return {"mean": float(v.mean()), "std": float(v.std()), "worst": float(v[worst]), "worst_group": results[worst].group}
+
+
+METRIC_COLUMNS = (
+    ("recirculation_rate", "recirc rate", lambda v: f"{100 * v:8.2f}%"),
+    ("throughput", "throughput", lambda v: f"{v:10.1f}"),
+    ("recirculation_amount", "recirc amount", lambda v: f"{v:10.1f}"),
+    ("missed_departure", "missed", lambda v: f"{v:8.1f}"),
+    ("chutes_assigned", "chutes", lambda v: f"{v:8.1f}"),
+    ("fallback_steps", "fallbacks", lambda v: f"{v:5.1f}"),
+)
+
+
+def format_table(rows: list[tuple[str, dict]], first: str = "day") -> str:
+    head = f"{first:>14s} " + " ".join(f"{label:>13s}" for _, label, _ in METRIC_COLUMNS)
+    lines = [head, "-" * len(head)]
+    for name, m in rows:
+        lines.append(f"{name:>14s} " + " ".join(f"{fmt(m[key]):>13s}" for key, _, fmt in METRIC_COLUMNS))
+    return "\n".join(lines)

@@ -21,19 +21,11 @@ from std_msgs.msg import String
 
 from sim_node import topics as T
 from chute_mapper.mapping.allocation import allocate
-from chute_mapper.learning.model_io import ModelError, check_fits, load_model
+from chute_mapper.learning.model_io import ModelError, check_fits, load_model, resolve_model
 from sim_node.node_runtime import node_process, run_main
 from sim_node.config import ConfigError
 
 PARAMS = {"model": "default", "solver": "dp", "torch_threads": 1}
-
-
-def resolve_model(spec: str, scenario_name: str) -> Path:
-    if spec != "default":
-        return Path(spec)
-    from importlib import resources
-
-    return Path(str(resources.files("chute_mapper") / "models" / scenario_name))
 
 
 class MapperNode(Node):
