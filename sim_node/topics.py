@@ -83,15 +83,6 @@ def qos(topic: str, depth: int | None = None):
     return QoSProfile(depth=depth or STEP_DEPTH, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
-def bag_qos(topic: str) -> dict:
-    """The same profile in rosbag2's metadata layout."""
-    from chute_mapper.bag.bagfile import qos_profile
-
-    if topic in LATCHED:
-        return qos_profile(durability="transient_local", depth=100 if topic == DAY_METRICS else 1)
-    return qos_profile(depth=STEP_DEPTH)
-
-
 def message_class(type_name: str):
     """'std_msgs/msg/Int32MultiArray' -> the rclpy message class."""
     import importlib

@@ -7,7 +7,7 @@ from hypothesis import given, settings, strategies as st
 from scipy import stats
 
 from chute_mapper.mapping.baselines import RandomPolicy, ReactivePolicy, StaticPolicy, forecast_distribution, make_baseline, static_targets
-from chute_mapper.mapping.policy import take_top_units
+from sim_node.fallback import take_top_units
 from chute_mapper.mapping.runner import run_day, simulate
 from sim_node.config import FloorConfig
 from sim_node.floor import FloorObservation

@@ -11,7 +11,7 @@ from std_msgs.msg import String
 from sim_node import topics as T
 from chute_mapper.bag.bagfile import BagError, BagWriter
 from chute_mapper.mapping.baselines import ReactivePolicy
-from chute_mapper.bag.recorded import read_days
+from chute_mapper.bag.recorded import bag_qos, read_days
 from chute_mapper.learning.training.loop import reward_scale
 from chute_mapper.learning.training.offline import load_recorded, transitions, week_label
 from sim_node.floor import FEATURE_NAMES
@@ -22,7 +22,7 @@ def record_days(bag, scenario, dates, group=0, seed=0, policy=None):
     cfg = scenario.config.floor
     w = BagWriter(bag)
     for t in T.RECORDED:
-        w.add_topic(t, T.TYPES[t], T.bag_qos(t))
+        w.add_topic(t, T.TYPES[t], bag_qos(t))
     info = T.floor_info_text(scenario.config, FEATURE_NAMES, scenario.groups.labels, {"mode": "lockstep"})
     w.write(T.FLOOR_INFO, serialize_message(String(data=info)), 0)
     floor = scenario.floor()

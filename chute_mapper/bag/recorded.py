@@ -18,7 +18,14 @@ import numpy as np
 from sim_node.config import ScenarioConfig
 
 from sim_node import topics as T
-from chute_mapper.bag.bagfile import BagError, messages
+from chute_mapper.bag.bagfile import BagError, messages, qos_profile
+
+
+def bag_qos(topic: str) -> dict:
+    """A contract topic's QoS (sim_node.topics.qos) in rosbag2's metadata layout."""
+    if topic in T.LATCHED:
+        return qos_profile(durability="transient_local", depth=100 if topic == T.DAY_METRICS else 1)
+    return qos_profile(depth=T.STEP_DEPTH)
 
 
 @dataclass

@@ -89,3 +89,8 @@ def load_policy(path: str | Path, cfg: FloorConfig, solver: str = "dp") -> Polic
     if kind == "group-specific":
         return GroupSpecificPolicy.load(path, cfg, solver)
     return VDNPolicy.load(path, cfg, solver)
+
+
+def set_torch_threads(n: int) -> None:
+    """Threads for the Q' forward pass (the mapper node's ``torch_threads``); keeps torch inside learning/."""
+    torch.set_num_threads(int(n))

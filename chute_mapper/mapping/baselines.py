@@ -17,7 +17,8 @@ from sim_node.config import FloorConfig
 from sim_node.floor import FloorObservation
 from sim_node.induction import InductionDistribution
 
-from chute_mapper.mapping.policy import Policy, take_top_units
+from chute_mapper.mapping.policy import Policy
+from sim_node.fallback import reactive_action, take_top_units
 
 
 def static_targets(cfg: FloorConfig, forecast: InductionDistribution) -> np.ndarray:
@@ -91,13 +92,7 @@ class ReactivePolicy(Policy):
         self.cfg = cfg
 
     def act(self, obs: FloorObservation) -> np.ndarray:
-        A = self.cfg.action_max
-        k = np.arange(1, A + 1)[None, :]
-        recirc = obs.recirculated_last.astype(np.float64)[:, None]
-        need = np.ceil(recirc / self.cfg.chute_capacity)
-        held = obs.chutes_assigned[:, None]
-        marginal = np.where(k <= need, recirc / (held + k), 0.0)
-        return take_top_units(marginal, obs.budget)
+        return reactive_action(obs, self.cfg)  # the simulator's own fallback rule
 
 
 class RandomPolicy(Policy):

@@ -7,17 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim_node.floor import DayMetrics, Floor
+from sim_node.seeds import day_seed, policy_seed
 
 from chute_mapper.mapping.policy import Policy
-
-
-def day_seed(seed: int, day: int) -> list[int]:
-    """Seed of the floor's induction on day ``day`` of a run: every day differs, every run repeats."""
-    return [int(seed), int(day)]
-
-
-def policy_seed(seed: int, day: int) -> list[int]:
-    return [int(seed), int(day), 1]
 
 
 def run_day(floor: Floor, policy: Policy, group: int, seed: int, day: int = 0) -> DayMetrics:

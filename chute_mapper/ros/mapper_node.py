@@ -11,19 +11,19 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
-import numpy as np
 import rclpy
-import torch
+import yaml
 from rclpy.node import Node
 from std_msgs.msg import String
 
+from chute_mapper.learning.learned_policy import VDNPolicy, set_torch_threads
+from chute_mapper.learning.model_io import resolve_model
+from chute_mapper.mapping.allocation import SOLVERS
 from sim_node import topics as T
-from chute_mapper.mapping.allocation import allocate
-from chute_mapper.learning.model_io import ModelError, check_fits, load_model, resolve_model
-from sim_node.node_runtime import node_process, run_main
 from sim_node.config import ConfigError
+from sim_node.errors import InputError
+from sim_node.node_runtime import node_process, run_main
 
 PARAMS = {"model": "default", "solver": "dp", "torch_threads": 1}
 
@@ -34,70 +34,65 @@ class MapperNode(Node):
         for k, v in PARAMS.items():
             self.declare_parameter(k, v)
         self.p = {k: self.get_parameter(k).value for k in PARAMS}
-        if self.p["solver"] not in ("dp", "ortools"):
+        if self.p["solver"] not in SOLVERS:
             raise ConfigError(f"parameter solver must be dp or ortools, got {self.p['solver']!r}")
-        torch.set_num_threads(int(self.p["torch_threads"]))
-        self.cfg = None
-        self.net = None
+        set_torch_threads(self.p["torch_threads"])
+        self.policy: VDNPolicy | None = None
         self.fatal: str | None = None
         self.decisions = 0
-        self.pub_assign = self.create_publisher(T.message_class(T.TYPES[T.ASSIGNMENT]), T.ASSIGNMENT, T.qos(T.ASSIGNMENT))
-        self.pub_latency = self.create_publisher(T.message_class(T.TYPES[T.MAPPER_LATENCY]), T.MAPPER_LATENCY, T.qos(T.MAPPER_LATENCY))
+        self.pub_assign = self.create_publisher(
+            T.message_class(T.TYPES[T.ASSIGNMENT]), T.ASSIGNMENT, T.qos(T.ASSIGNMENT))
+        self.pub_latency = self.create_publisher(
+            T.message_class(T.TYPES[T.MAPPER_LATENCY]), T.MAPPER_LATENCY, T.qos(T.MAPPER_LATENCY))
         self.pub_info = self.create_publisher(String, T.MAPPER_INFO, T.qos(T.MAPPER_INFO))
         self.create_subscription(String, T.FLOOR_INFO, self.on_info, T.qos(T.FLOOR_INFO))
-        self.create_subscription(T.message_class(T.TYPES[T.FLOOR_STATE]), T.FLOOR_STATE, self.on_state, T.qos(T.FLOOR_STATE))
+        self.create_subscription(
+            T.message_class(T.TYPES[T.FLOOR_STATE]), T.FLOOR_STATE, self.on_state, T.qos(T.FLOOR_STATE))
 
     @property
     def ready(self) -> bool:
-        return self.net is not None
+        return self.policy is not None
 
     def on_info(self, msg: String) -> None:
         try:
-            info = T.parse_floor_info(msg.data)
-            scenario = T.scenario_from_info(info)
+            scenario = T.scenario_from_info(T.parse_floor_info(msg.data))
             path = resolve_model(self.p["model"], scenario.name)
-            model = load_model(path)
-            if model.manifest["kind"] != "vdn":
-                raise ModelError(f"{path} is a '{model.manifest['kind']}' model; the mapper needs a chute-mapping (vdn) policy")
-            check_fits(model.manifest, scenario.floor, str(path))
-        except (T.TopicError, ConfigError, ModelError) as exc:
+            policy = VDNPolicy.load(path, scenario.floor, self.p["solver"])
+        except InputError as exc:  # TopicError, ConfigError, ModelError
             self.fatal = str(exc)
             return
-        self.cfg, self.net = scenario.floor, model.net
-        mdigest = model.manifest.get("scenario", {}).get("digest")
+        self.policy = policy
+        manifest = policy.manifest
+        mdigest = manifest.get("scenario", {}).get("digest")
         if mdigest and mdigest != scenario.digest():
             self.get_logger().warning(
-                f"model {path} was trained on scenario '{model.manifest['scenario'].get('name')}' digest {mdigest}; "
+                f"model {path} was trained on scenario '{manifest['scenario'].get('name')}' digest {mdigest}; "
                 f"this floor is '{scenario.name}' digest {scenario.digest()} (same shape, other parameters)"
             )
-        summary = {"model": str(path), "name": model.manifest.get("name"), "algo": model.manifest.get("algo"),
-                   "group_selection": model.manifest.get("group_selection"), "solver": self.p["solver"], "scenario": scenario.name}
-        import yaml
-
+        summary = {"model": str(path), "name": manifest.get("name"), "algo": manifest.get("algo"),
+                   "group_selection": manifest.get("group_selection"), "solver": self.p["solver"],
+                   "scenario": scenario.name}
         self.pub_info.publish(String(data=yaml.safe_dump(summary, sort_keys=False)))
-        self.get_logger().info(f"serving {path} ({summary['name']}) on '{scenario.name}' with the {self.p['solver']} solver")
+        self.get_logger().info(f"serving {path} ({summary['name']}) on '{scenario.name}' "
+                               f"with the {self.p['solver']} solver")
 
-    @torch.no_grad()
     def on_state(self, msg) -> None:
         t0 = time.perf_counter()
         if not self.ready:
             return
         try:
             table = T.parse_table(msg, T.STATE_FIELDS)
-            obs = T.observation_from_table(table, self.cfg)
+            obs = T.observation_from_table(table, self.policy.cfg)
         except T.TopicError as exc:
             self.get_logger().error(f"ignoring a floor state that breaks the contract: {exc}")
             return
         step, day = T.step_day(table)
-        t1 = time.perf_counter()
-        q = self.net(torch.from_numpy(obs.features())[None])[0].double().numpy()
-        t2 = time.perf_counter()
-        action = allocate(q, obs.budget, self.p["solver"])
-        t3 = time.perf_counter()
-        self.pub_assign.publish(T.table_msg(T.ASSIGNMENT_FIELDS, {"step": step, "day": day, "new_chutes": action}, self.cfg.n_destinations))
-        t4 = time.perf_counter()
+        decision = self.policy.decide(obs)
+        self.pub_assign.publish(T.table_msg(
+            T.ASSIGNMENT_FIELDS, {"step": step, "day": day, "new_chutes": decision.action}, obs.cfg.n_destinations))
         self.decisions += 1
-        lat = {"step": step, "day": day, "latency_ms": 1e3 * (t4 - t0), "qnet_ms": 1e3 * (t2 - t1), "solve_ms": 1e3 * (t3 - t2)}
+        lat = {"step": step, "day": day, "latency_ms": 1e3 * (time.perf_counter() - t0),
+               "qnet_ms": decision.qnet_ms, "solve_ms": decision.solve_ms}
         self.pub_latency.publish(T.table_msg(T.LATENCY_FIELDS, lat, 1, float64=True))
 
 

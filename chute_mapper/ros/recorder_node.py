@@ -20,6 +20,7 @@ from rosgraph_msgs.msg import Clock
 
 from sim_node import topics as T
 from chute_mapper.bag.bagfile import BagError, BagWriter
+from chute_mapper.bag.recorded import bag_qos
 from sim_node.node_runtime import node_process, run_main
 
 PARAMS = {"output": "", "topics": list(T.RECORDED), "flush_period_s": 1.0}
@@ -37,7 +38,7 @@ class RecorderNode(Node):
             raise BagError(f"parameter topics: {unknown} are not in the topic contract ({', '.join(T.TYPES)})")
         self.writer = BagWriter(out)
         for t in self.topics:
-            self.writer.add_topic(t, T.TYPES[t], T.bag_qos(t))
+            self.writer.add_topic(t, T.TYPES[t], bag_qos(t))
         self.sim_ns: int | None = None
         self.pending: list[tuple[str, bytes]] = []
         self.received = {t: 0 for t in self.topics}

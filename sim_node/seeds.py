@@ -1,0 +1,14 @@
+"""Seeds of a run's days. The in-process runner, the simulator node and the replay all draw a day from
+these, so day ``d`` of seed ``s`` is the same day wherever it runs (the ROS-equals-in-process test relies on it)."""
+
+from __future__ import annotations
+
+
+def day_seed(seed: int, day: int) -> list[int]:
+    """Seed of the floor's induction on day ``day`` of a run: every day differs, every run repeats."""
+    return [int(seed), int(day)]
+
+
+def policy_seed(seed: int, day: int) -> list[int]:
+    """Seed of a policy's own randomness on that day (the random baseline, exploration)."""
+    return [int(seed), int(day), 1]

@@ -1,0 +1,176 @@
+"""One simulated day as the simulator node runs it, without ROS: which day it is, which answers count,
+and what the floor applies at each step.
+
+The node only publishes and spins; everything it decides is decided here, so it is unit-tested with
+exact counts (test/test_session.py) instead of over DDS. An answer for (day, step) is
+
+* ``accepted``: the first well-formed answer to the step being awaited;
+* ``stale``: for another day or step, or when no step is awaited;
+* ``duplicate``: a second answer to a step that already has one;
+* ``malformed``: it breaks the topic contract (counted as an infeasible assignment).
+
+When the step closes, an accepted answer is applied if the floor finds it feasible (the floor validates it:
+once per step); otherwise (missing, or infeasible: over the budget, outside the action range) the
+fallback is applied: the reactive rule (``fallback: reactive``) or no new chutes (``none``).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sim_node.config import ConfigError
+from sim_node.fallback import reactive_action
+from sim_node.floor import Floor, FloorObservation, InfeasibleActionError, StepOutcome
+from sim_node.scenario import Scenario
+from sim_node.seeds import day_seed
+
+FALLBACKS = ("reactive", "none")
+SOURCES = ("group", "history")
+COUNTS = ("stale_assignments", "duplicate_assignments", "infeasible_assignments", "missing_assignments")
+
+
+@dataclass(frozen=True)
+class DayInfo:
+    day: int  # index of the day in this run
+    date: dt.date
+    group: int  # 0-based induction group
+    label: str
+
+
+class DaySource:
+    """Which day is day ``d`` of a run: a fresh day of one group (``group``), or a history day (``history``)."""
+
+    def __init__(self, scenario: Scenario, source: str, group: int, seed: int, start_date: str,
+                 history_dates: list[str] | tuple[str, ...] = ()):
+        if source not in SOURCES:
+            raise ConfigError(f"parameter source must be group or history, got {source!r}")
+        self.scenario, self.source, self.seed = scenario, source, int(seed)
+        self.group = scenario.group_index(int(group)) if source == "group" else 0
+        try:
+            self.start_date = dt.date.fromisoformat(start_date)
+        except (TypeError, ValueError):
+            raise ConfigError(f"start_date must be an ISO date, got {start_date!r}") from None
+        self.history_days = self._history_days([d for d in history_dates if d]) if source == "history" else []
+
+    def _history_days(self, dates: list[str]) -> list:
+        hist = self.scenario.history
+        if hist is None:
+            raise ConfigError(f"scenario '{self.scenario.name}' has no history: source history needs one")
+        by_date = {d.date.isoformat(): d for d in hist.days}
+        for s in dates:
+            if s not in by_date:
+                span = f"{hist.days[0].date}..{hist.days[-1].date}"
+                raise ConfigError(f"history_dates: {s} is not a day of the history ({span})")
+        if not dates:
+            raise ConfigError("source history needs history_dates (ISO dates of history days)")
+        return [by_date[s] for s in dates]
+
+    @property
+    def n_days(self) -> int | None:
+        """How many days this source has (None: as many as asked for)."""
+        return len(self.history_days) if self.source == "history" else None
+
+    def start(self, floor: Floor, day: int) -> tuple[DayInfo, FloorObservation]:
+        """Reset ``floor`` to day ``day``: the same day the in-process runner simulates for that seed."""
+        if self.source == "history":
+            hd = self.history_days[day]
+            obs = floor.reset_recorded(self.scenario.history.day_counts(hd), label=f"history day {hd.date}")
+            date, group = hd.date, hd.group
+        else:
+            date, group = self.start_date + dt.timedelta(days=day), self.group
+            obs = floor.reset(day_seed(self.seed, day), group)
+        return DayInfo(day, date, group, self.scenario.groups.labels[group]), obs
+
+
+@dataclass(frozen=True)
+class AppliedStep:
+    step: int
+    action: np.ndarray  # what the floor applied
+    used_fallback: bool
+    cause: str | None  # "missing_assignments" / "infeasible_assignments" when the fallback was used
+    outcome: StepOutcome
+    reason: str = ""  # why an answer was infeasible
+
+
+@dataclass
+class DaySession:
+    """Arbitrates a mapper's answers during one day and applies one joint action per step."""
+
+    floor: Floor
+    fallback: str = "reactive"
+    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(COUNTS, 0))
+    round_trips_ms: list[float] = field(default_factory=list)
+    fallback_steps: int = 0
+
+    def __post_init__(self):
+        if self.fallback not in FALLBACKS:
+            raise ConfigError(f"parameter fallback must be reactive or none, got {self.fallback!r}")
+        self.day = -1
+        self.awaiting: tuple[int, int] | None = None
+        self._answer: np.ndarray | None = None
+        self._answered: set[tuple[int, int]] = set()
+        self._sent = 0.0
+
+    def begin_day(self, day: int) -> None:
+        self.day = day
+        self.counts = dict.fromkeys(COUNTS, 0)
+        self.round_trips_ms, self.fallback_steps = [], 0
+        self._answered, self.awaiting, self._answer = set(), None, None
+
+    def open_step(self, step: int, now: float) -> None:
+        """The state of ``step`` is being sent at ``now`` (seconds): answers for (day, step) count from here."""
+        self.awaiting, self._answer, self._sent = (self.day, step), None, now
+
+    @property
+    def answered(self) -> bool:
+        return self._answer is not None
+
+    def offer(self, day: int, step: int, new_chutes: np.ndarray, now: float) -> str:
+        """An answer arrived at ``now``; returns its verdict (accepted / stale / duplicate)."""
+        if (day, step) in self._answered or (self.awaiting == (day, step) and self._answer is not None):
+            self.counts["duplicate_assignments"] += 1
+            return "duplicate"
+        if self.awaiting != (day, step):
+            self.counts["stale_assignments"] += 1
+            return "stale"
+        self._answer = np.asarray(new_chutes).astype(np.int64)
+        self._answered.add((day, step))
+        self.round_trips_ms.append(1e3 * (now - self._sent))
+        return "accepted"
+
+    def offer_malformed(self) -> str:
+        self.counts["infeasible_assignments"] += 1
+        return "malformed"
+
+    def close_step(self, obs: FloorObservation) -> AppliedStep:
+        """Apply the accepted answer, or the fallback (and say why); ``obs`` is the state that was sent."""
+        answer, self.awaiting, self._answer = self._answer, None, None
+        cause, reason = None, ""
+        if answer is None:
+            cause = "missing_assignments"
+        else:
+            try:
+                return AppliedStep(obs.step, answer, False, None, self.floor.step(answer))
+            except InfeasibleActionError as exc:
+                cause, reason = "infeasible_assignments", str(exc)
+        self.counts[cause] += 1
+        self.fallback_steps += 1
+        action = self.fallback_action(obs)
+        return AppliedStep(obs.step, action, True, cause, self.floor.step(action), reason)
+
+    def fallback_action(self, obs: FloorObservation) -> np.ndarray:
+        if self.fallback == "reactive":
+            return reactive_action(obs, self.floor.cfg)
+        return np.zeros(self.floor.cfg.n_destinations, dtype=np.int64)
+
+    def summary(self) -> dict:
+        """The arbitration counts and round-trip percentiles that go into the day's metrics."""
+        rt = np.asarray(self.round_trips_ms) if self.round_trips_ms else np.asarray([np.nan])
+        return {
+            **self.counts,
+            "round_trip_p50_ms": round(float(np.nanpercentile(rt, 50)), 4),
+            "round_trip_p99_ms": round(float(np.nanpercentile(rt, 99)), 4),
+        }

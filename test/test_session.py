@@ -1,0 +1,95 @@
+"""The simulator node's decisions without DDS: which answers count, what the floor applies, exact counts."""
+
+import numpy as np
+import pytest
+
+from chute_mapper.mapping.baselines import ReactivePolicy
+from chute_mapper.mapping.runner import run_day
+from sim_node.config import ConfigError
+from sim_node.fallback import reactive_action
+from sim_node.scenario import Scenario
+from sim_node.session import DaySession, DaySource
+
+
+@pytest.fixture(scope="module")
+def simplified():
+    return Scenario.load("simplified")
+
+
+def _session(scenario, fallback="reactive"):
+    source = DaySource(scenario, "group", 2, seed=7, start_date="2025-01-06")
+    session = DaySession(scenario.floor(), fallback)
+    info, obs = source.start(session.floor, 0)
+    session.begin_day(0)
+    return session, info, obs
+
+
+def test_answers_are_accepted_stale_or_duplicate_with_exact_counts(simplified):
+    session, info, obs = _session(simplified)
+    zeros = np.zeros(simplified.config.floor.n_destinations, dtype=np.int64)
+    assert session.offer(0, 0, zeros, now=0.0) == "stale"  # nothing awaited yet
+    session.open_step(0, now=1.0)
+    assert session.offer(0, 5, zeros, now=1.1) == "stale"  # another step
+    assert session.offer(1, 0, zeros, now=1.1) == "stale"  # another day
+    assert session.offer(0, 0, zeros, now=1.25) == "accepted"
+    assert session.offer(0, 0, zeros, now=1.3) == "duplicate"
+    assert session.offer_malformed() == "malformed"
+    applied = session.close_step(obs)
+    assert not applied.used_fallback and applied.cause is None
+    np.testing.assert_array_equal(applied.action, zeros)
+    assert session.offer(0, 0, zeros, now=2.0) == "duplicate"  # an answer to a closed step
+    assert session.counts == {"stale_assignments": 3, "duplicate_assignments": 2, "infeasible_assignments": 1,
+                              "missing_assignments": 0}
+    assert session.fallback_steps == 0
+    assert session.round_trips_ms == pytest.approx([250.0])
+
+
+def test_missing_and_infeasible_answers_apply_the_reactive_fallback(simplified):
+    session, info, obs = _session(simplified)
+    cfg = simplified.config.floor
+    session.open_step(obs.step, now=0.0)
+    applied = session.close_step(obs)  # nothing came
+    assert applied.used_fallback and applied.cause == "missing_assignments"
+    np.testing.assert_array_equal(applied.action, reactive_action(obs, cfg))
+    obs = session.floor.observe()
+    session.open_step(obs.step, now=0.0)
+    over = np.full(cfg.n_destinations, cfg.action_max, dtype=np.int64)  # far over the budget
+    assert session.offer(0, obs.step, over, now=0.001) == "accepted"
+    applied = session.close_step(obs)
+    assert applied.cause == "infeasible_assignments" and "budget" in applied.reason
+    assert session.counts["missing_assignments"] == 1 and session.counts["infeasible_assignments"] == 1
+    assert session.fallback_steps == 2
+
+
+def test_fallback_none_applies_no_new_chutes(simplified):
+    session, info, obs = _session(simplified, fallback="none")
+    session.open_step(obs.step, now=0.0)
+    applied = session.close_step(obs)
+    assert applied.used_fallback and int(applied.action.sum()) == 0
+
+
+def test_a_day_on_the_fallback_alone_equals_the_in_process_reactive_day(simplified):
+    """The session draws day d from the same seed as the in-process runner (one day_seed function)."""
+    session, info, obs = _session(simplified)
+    while not session.floor.done:
+        session.open_step(obs.step, now=0.0)
+        session.close_step(obs)
+        obs = session.floor.observe()
+    ours = session.floor.metrics(fallback_steps=session.fallback_steps)
+    theirs = run_day(simplified.floor(), ReactivePolicy(simplified.config.floor), group=1, seed=7, day=0)
+    assert ours.recirculation_rate == theirs.recirculation_rate and ours.throughput == theirs.throughput
+    assert ours.fallback_steps == simplified.config.floor.n_steps == session.counts["missing_assignments"]
+
+
+def test_bad_parameters_name_the_parameter(simplified):
+    with pytest.raises(ConfigError, match="fallback"):
+        DaySession(simplified.floor(), "smart")
+    with pytest.raises(ConfigError, match="source"):
+        DaySource(simplified, "weather", 1, 0, "2025-01-06")
+    with pytest.raises(ConfigError, match="start_date"):
+        DaySource(simplified, "group", 1, 0, "yesterday")
+    large = Scenario.load("large_scale")
+    with pytest.raises(ConfigError, match="history_dates"):
+        DaySource(large, "history", 1, 0, "2025-01-06", ["1999-01-01"])
+    with pytest.raises(ConfigError, match="history_dates"):
+        DaySource(large, "history", 1, 0, "2025-01-06", [""])
