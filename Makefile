@@ -1,6 +1,7 @@
 # make demo : set up .venv (first run only), then sim + mapper + recorder for one large-scale day (lockstep)
 #             with the shipped DRMARL model; prints the metrics table and the bag's path
-# make test : set up .venv (first run only) and run the test suite
+# make test : set up .venv (first run only), lint (ruff check) and run the whole test suite
+# make test-fast : the same lint, then the tests not marked ros (node processes over DDS) or slow (under a minute)
 SHELL := /bin/bash
 PYTHON ?= python3.11
 VENV := .venv
@@ -11,7 +12,7 @@ STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: demo test bench venv report ablation models bags clean
+.PHONY: demo test test-fast lint bench venv report ablation models bags clean
 
 venv: $(STAMP)
 
@@ -28,8 +29,15 @@ $(STAMP): $(PY) requirements.txt constraints.txt setup.py setup.cfg package.xml
 demo: $(STAMP)
 	$(PY) launch_scripts/sim_and_mapper.py --scenario large_scale --group 21 --days 1 --model default
 
-test: $(STAMP)
+# lint and import order (ruff.toml); `ruff format` is not part of the check
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+
+test: lint
 	$(PY) -m pytest -q
+
+test-fast: lint
+	$(PY) -m pytest -q -m "not ros and not slow"
 
 bench: $(STAMP)
 	$(PY) bench/sim_speed.py

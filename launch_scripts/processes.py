@@ -56,10 +56,12 @@ class NodeProcess:
         self.argv = argv
         self.log_path = run_dir / f"{name}.log"
         self._log = open(self.log_path, "ab")
-        self.proc = subprocess.Popen(argv, env=env, stdout=self._log, stderr=subprocess.STDOUT, cwd=ROOT, start_new_session=True)
+        self.proc = subprocess.Popen(argv, env=env, stdout=self._log, stderr=subprocess.STDOUT, cwd=ROOT,
+                                     start_new_session=True)
 
     @staticmethod
-    def node(name: str, executable: str, params: dict | None, env: dict[str, str], run_dir: Path, params_file: Path | None = None) -> "NodeProcess":
+    def node(name: str, executable: str, params: dict | None, env: dict[str, str], run_dir: Path,
+             params_file: Path | None = None) -> "NodeProcess":
         argv = [str(BIN / executable), "--ros-args"]
         if params_file is not None:
             argv += ["--params-file", str(params_file)]  # before -p: a -p given earlier would lose to the file
@@ -79,7 +81,8 @@ class NodeProcess:
             if "READY" in self.output():
                 return
             if self.proc.poll() is not None:
-                raise RuntimeError(f"{self.name} exited with status {self.proc.returncode} before it was ready:\n{self.tail()}")
+                raise RuntimeError(
+                    f"{self.name} exited with status {self.proc.returncode} before it was ready:\n{self.tail()}")
             time.sleep(0.05)
         raise TimeoutError(f"{self.name} was not ready within {timeout:.0f} s:\n{self.tail()}")
 

@@ -32,7 +32,8 @@ def parse_args(argv=None):
     mode.add_argument("--closed-loop", action="store_true")
     p.add_argument("--model", default="default", help="open loop: the mapper's model")
     p.add_argument("--solver", default="dp", choices=("dp", "ortools"))
-    p.add_argument("--policy", default="default", help="closed loop: a model directory, default, reactive, static or random")
+    p.add_argument("--policy", default="default",
+                   help="closed loop: a model directory, default, reactive, static or random")
     p.add_argument("--timeout", type=float, default=5.0, help="open loop: seconds to wait for each answer")
     p.add_argument("--run-dir", default=None)
     p.add_argument("--domain", type=int, default=None)
@@ -40,22 +41,31 @@ def parse_args(argv=None):
     return p.parse_args(argv)
 
 
-def open_loop(args) -> int:
+def read_open_loop(bag: str):
+    """The bag's floor info text, its floor states in order, and its recorded assignments by (day, step)."""
+    from chute_mapper.bag.bagfile import messages
     from sim_node import topics as T
-    from chute_mapper.bag.bagfile import BagError, messages
+
+    info_text, states, recorded = None, [], {}
+    for topic, _, _, msg in messages(bag, [T.FLOOR_INFO, T.FLOOR_STATE, T.ASSIGNMENT]):
+        if topic == T.FLOOR_INFO:
+            info_text = info_text or msg.data
+        elif topic == T.FLOOR_STATE:
+            table = T.parse_table(msg, T.STATE_FIELDS)
+            states.append(table)
+        else:
+            table = T.parse_table(msg, T.ASSIGNMENT_FIELDS)
+            s, d = T.step_day(table)
+            recorded[(d, s)] = table["new_chutes"].astype(int)
+    return info_text, states, recorded
+
+
+def open_loop(args) -> int:
+    from chute_mapper.bag.bagfile import BagError
+    from sim_node import topics as T
 
     try:
-        info_text, states, recorded = None, [], {}
-        for topic, _, _, msg in messages(args.bag, [T.FLOOR_INFO, T.FLOOR_STATE, T.ASSIGNMENT]):
-            if topic == T.FLOOR_INFO:
-                info_text = info_text or msg.data
-            elif topic == T.FLOOR_STATE:
-                table = T.parse_table(msg, T.STATE_FIELDS)
-                states.append(table)
-            else:
-                table = T.parse_table(msg, T.ASSIGNMENT_FIELDS)
-                s, d = T.step_day(table)
-                recorded[(d, s)] = table["new_chutes"].astype(int)
+        info_text, states, recorded = read_open_loop(args.bag)
     except (BagError, T.TopicError) as exc:
         print(f"replay: error: {exc}", file=sys.stderr)
         return 2
@@ -65,55 +75,24 @@ def open_loop(args) -> int:
     run_dir = Path(args.run_dir or tempfile.mkdtemp(prefix="replay_"))
     env = ros_env(args.domain if args.domain is not None else random_domain(), run_dir / "ros_log")
     adopt_ros_env(env)
+    return serve_to_mapper(args, env, run_dir, info_text, states, recorded)
+
+
+def serve_to_mapper(args, env, run_dir: Path, info_text: str, states: list, recorded: dict) -> int:
+    """Start a mapper process, send it every recorded floor state, compare its answers with the recorded ones."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    from std_msgs.msg import String
 
     stop = {"flag": False}
     signal.signal(signal.SIGINT, lambda *_: stop.update(flag=True))
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("replay_open_loop")
     mapper = NodeProcess.node("mapper_node", "mapper_node", {"model": args.model, "solver": args.solver}, env, run_dir)
-    answers: dict = {}
     code = 0
     try:
-        node.create_publisher(String, T.FLOOR_INFO, T.qos(T.FLOOR_INFO)).publish(String(data=info_text))
-        pub = node.create_publisher(T.message_class(T.TYPES[T.FLOOR_STATE]), T.FLOOR_STATE, T.qos(T.FLOOR_STATE))
-
-        def on_answer(msg):
-            table = T.parse_table(msg, T.ASSIGNMENT_FIELDS)
-            answers[T.step_day(table)[::-1]] = table["new_chutes"].astype(int)
-
-        sub = node.create_subscription(T.message_class(T.TYPES[T.ASSIGNMENT]), T.ASSIGNMENT, on_answer, T.qos(T.ASSIGNMENT))
-        mapper.wait_ready(90)
-        deadline = time.monotonic() + 30
-        # our own endpoints matched, not just the graph: a state sent before the match would be lost
-        while pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1:
-            if time.monotonic() > deadline or stop["flag"]:
-                raise TimeoutError("the mapper did not connect")
-            rclpy.spin_once(node, timeout_sec=0.05)
-        equal = compared = missing = 0
-        for table in states:
-            s, d = T.step_day(table)
-            pub.publish(T.table_msg(T.STATE_FIELDS, table, len(table["step"])))
-            end = time.monotonic() + args.timeout
-            while (d, s) not in answers and time.monotonic() < end and not stop["flag"]:
-                rclpy.spin_once(node, timeout_sec=0.01)
-            if stop["flag"]:
-                raise KeyboardInterrupt
-            if (d, s) not in answers:
-                missing += 1
-                continue
-            if (d, s) in recorded:
-                compared += 1
-                equal += bool((answers[(d, s)] == recorded[(d, s)]).all())
-        share = 100.0 * equal / compared if compared else 0.0
-        result = {"bag": args.bag, "states": len(states), "answered": len(states) - missing, "compared": compared, "equal": equal, "equal_pct": share}
-        if args.json:
-            print(json.dumps(result, indent=2))
-        else:
-            print(f"open-loop replay of {args.bag}: {len(states)} floor states, {len(states) - missing} answered, "
-                  f"{equal} of {compared} recorded assignments reproduced ({share:.2f}%)")
+        pub, answers = connect_mapper(node, mapper, info_text, stop)
+        equal, compared, missing = ask_every_state(node, pub, answers, states, recorded, args.timeout, stop)
+        print_open_loop(args, len(states), equal, compared, missing)
         code = 0 if missing == 0 else 1
     except (TimeoutError, RuntimeError) as exc:
         print(f"replay: error: {exc}\n{mapper.tail()}", file=sys.stderr)
@@ -127,16 +106,78 @@ def open_loop(args) -> int:
     return code or (1 if mapper_code not in (0, None) else 0)
 
 
+def connect_mapper(node, mapper: NodeProcess, info_text: str, stop: dict):
+    """Publish the floor info, wait until the mapper is ready and matched; return the state publisher and the
+    dict its answers land in, by (day, step)."""
+    import rclpy
+    from std_msgs.msg import String
+
+    from sim_node import topics as T
+
+    answers: dict = {}
+    node.create_publisher(String, T.FLOOR_INFO, T.qos(T.FLOOR_INFO)).publish(String(data=info_text))
+    pub = node.create_publisher(T.message_class(T.TYPES[T.FLOOR_STATE]), T.FLOOR_STATE, T.qos(T.FLOOR_STATE))
+
+    def on_answer(msg):
+        table = T.parse_table(msg, T.ASSIGNMENT_FIELDS)
+        answers[T.step_day(table)[::-1]] = table["new_chutes"].astype(int)
+
+    sub = node.create_subscription(T.message_class(T.TYPES[T.ASSIGNMENT]), T.ASSIGNMENT, on_answer,
+                                   T.qos(T.ASSIGNMENT))
+    mapper.wait_ready(90)
+    deadline = time.monotonic() + 30
+    # our own endpoints matched, not just the graph: a state sent before the match would be lost
+    while pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1:
+        if time.monotonic() > deadline or stop["flag"]:
+            raise TimeoutError("the mapper did not connect")
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return pub, answers
+
+
+def ask_every_state(node, pub, answers: dict, states: list, recorded: dict, timeout: float, stop: dict):
+    """Publish each state and wait up to ``timeout`` s for its answer; return (equal, compared, missing)."""
+    import rclpy
+
+    from sim_node import topics as T
+
+    equal = compared = missing = 0
+    for table in states:
+        s, d = T.step_day(table)
+        pub.publish(T.table_msg(T.STATE_FIELDS, table, len(table["step"])))
+        end = time.monotonic() + timeout
+        while (d, s) not in answers and time.monotonic() < end and not stop["flag"]:
+            rclpy.spin_once(node, timeout_sec=0.01)
+        if stop["flag"]:
+            raise KeyboardInterrupt
+        if (d, s) not in answers:
+            missing += 1
+            continue
+        if (d, s) in recorded:
+            compared += 1
+            equal += bool((answers[(d, s)] == recorded[(d, s)]).all())
+    return equal, compared, missing
+
+
+def print_open_loop(args, n_states: int, equal: int, compared: int, missing: int) -> None:
+    share = 100.0 * equal / compared if compared else 0.0
+    if args.json:
+        result = {"bag": args.bag, "states": n_states, "answered": n_states - missing, "compared": compared,
+                  "equal": equal, "equal_pct": share}
+        print(json.dumps(result, indent=2))
+    else:
+        print(f"open-loop replay of {args.bag}: {n_states} floor states, {n_states - missing} answered, "
+              f"{equal} of {compared} recorded assignments reproduced ({share:.2f}%)")
+
+
 def closed_loop(args) -> int:
     from chute_mapper.bag.bagfile import BagError
-    from chute_mapper.mapping.baselines import BASELINES, ForecastStaticPolicy, make_baseline
-    from chute_mapper.learning.model_io import resolve_model
-    from chute_mapper.mapping.evaluation import format_table
-    from chute_mapper.learning.learned_policy import load_policy
-    from chute_mapper.learning.model_io import ModelError
     from chute_mapper.bag.recorded import read_days
-    from chute_mapper.mapping.runner import policy_seed
+    from chute_mapper.learning.learned_policy import load_policy
+    from chute_mapper.learning.model_io import ModelError, resolve_model
+    from chute_mapper.mapping.baselines import BASELINES, ForecastStaticPolicy, make_baseline
+    from chute_mapper.mapping.evaluation import format_table
     from sim_node.scenario import Scenario
+    from sim_node.seeds import policy_seed
 
     try:
         days = read_days(args.bag)
@@ -147,11 +188,15 @@ def closed_loop(args) -> int:
     cfg = scenario.config.floor
     try:
         if args.policy in BASELINES:
-            pol = ForecastStaticPolicy(cfg, scenario.groups, scenario.years(), "mixture") if args.policy == "static" else make_baseline(args.policy, cfg)
+            if args.policy == "static":
+                pol = ForecastStaticPolicy(cfg, scenario.groups, scenario.years(), "mixture")
+            else:
+                pol = make_baseline(args.policy, cfg)
         else:
             path = resolve_model(args.policy, scenario.name)
             pol = load_policy(path, cfg)
-    except (ModelError, ValueError, Exception) as exc:  # noqa: BLE001 - every failure to get a policy is a usage error here
+    # every failure to get a policy is a usage error here
+    except (ModelError, ValueError, Exception) as exc:  # noqa: BLE001
         print(f"replay: error: {exc}", file=sys.stderr)
         return 2
     floor = scenario.floor()
@@ -165,11 +210,13 @@ def closed_loop(args) -> int:
         new = floor.metrics().to_dict()
         rows.append((f"{rd.day} recorded", rd.metrics))
         rows.append((f"{rd.day} {pol.name[:9]}", new))
-        out.append({"day": rd.day, "date": rd.date.isoformat(), "recorded": {k: rd.metrics.get(k) for k in new}, "replayed": new})
+        recorded = {k: rd.metrics.get(k) for k in new}
+        out.append({"day": rd.day, "date": rd.date.isoformat(), "recorded": recorded, "replayed": new})
     if args.json:
         print(json.dumps({"bag": args.bag, "policy": pol.name, "days": out}, indent=2))
     else:
-        print(f"closed-loop replay of {args.bag} with {pol.name}: the recorded day against the same induction under the new policy")
+        print(f"closed-loop replay of {args.bag} with {pol.name}: "
+              "the recorded day against the same induction under the new policy")
         print(format_table(rows, first="day"))
     return 0
 

@@ -16,6 +16,7 @@ import json
 import signal
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 if __package__ in (None, ""):
@@ -38,10 +39,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--solver", default="dp", choices=("dp", "ortools"))
     p.add_argument("--mode", default="lockstep", choices=("lockstep", "realtime"))
     p.add_argument("--step-period", type=float, default=1.0, help="realtime: seconds of wall time per step")
-    p.add_argument("--assignment-timeout", type=float, default=2.0, help="lockstep: seconds the sim waits for an answer")
+    p.add_argument("--assignment-timeout", type=float, default=2.0,
+                   help="lockstep: seconds the sim waits for an answer")
     p.add_argument("--source", default="group", choices=("group", "history"))
     p.add_argument("--history-dates", default="", help="source history: comma list of ISO dates of history days")
-    p.add_argument("--run-dir", default=None, help="folder for logs and the bag (default runs/sim_and_mapper_<time>)")
+    p.add_argument("--run-dir", default=None,
+                   help="folder for logs and the bag (default runs/sim_and_mapper_<time>)")
     p.add_argument("--bag", default=None, help="bag directory (default <run-dir>/bag)")
     p.add_argument("--no-record", action="store_true")
     p.add_argument("--no-mapper", action="store_true", help="run the sim alone: every step uses its fallback")
@@ -51,92 +54,177 @@ def parse_args(argv=None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def run(args: argparse.Namespace) -> int:
+@dataclass(frozen=True)
+class Plan:
+    """Where the run goes and what it runs: derived from the arguments before anything starts."""
+
+    run_dir: Path
+    domain: int
+    env: dict[str, str]
+    bag: Path
+    history_dates: list[str]
+    n_days: int
+
+
+def make_plan(args: argparse.Namespace) -> Plan:
     run_dir = Path(args.run_dir or ROOT / "runs" / f"sim_and_mapper_{dt.datetime.now().strftime('%Y%m%d_%H%M%S')}")
     run_dir.mkdir(parents=True, exist_ok=True)
     domain = args.domain if args.domain is not None else random_domain()
     env = ros_env(domain, run_dir / "ros_log")
-    adopt_ros_env(env)
     bag = Path(args.bag) if args.bag else run_dir / "bag"
     history_dates = [d for d in args.history_dates.split(",") if d] or [""]
     n_days = len([d for d in history_dates if d]) if args.source == "history" and args.days <= 0 else args.days
+    return Plan(run_dir, domain, env, bag, history_dates, n_days)
 
+
+class Launcher:
+    """The node processes of one run and the launcher's own rclpy node, which starts the days and hears them."""
+
+    def __init__(self, args: argparse.Namespace, plan: Plan):
+        self.args = args
+        self.plan = plan
+        self.node = None  # the launcher's rclpy node, once rclpy is initialised
+        self.procs: list[NodeProcess] = []
+        self.stop_requested = False
+        self.metrics_msgs: list = []
+        self.mapper_info: list = []
+        self.say_to = sys.stderr if args.json else sys.stdout  # with --json, stdout holds only the JSON
+
+    def request_stop(self, *_) -> None:
+        self.stop_requested = True
+
+    def start_processes(self) -> None:
+        a, p = self.args, self.plan
+        if not a.no_record:
+            self.procs.append(NodeProcess.node("recorder", "recorder", {"output": str(p.bag)}, p.env, p.run_dir))
+        sim_params = {
+            "scenario": a.scenario, "group": a.group, "seed": a.seed, "mode": a.mode,
+            "assignment_timeout_s": a.assignment_timeout, "step_period_s": a.step_period, "source": a.source,
+            "history_dates": p.history_dates, "days": 0,
+        }
+        self.procs.append(NodeProcess.node("sim_node", "sim_node", sim_params, p.env, p.run_dir))
+        if not a.no_mapper:
+            mapper_params = {"model": a.model, "solver": a.solver}
+            self.procs.append(NodeProcess.node("mapper_node", "mapper_node", mapper_params, p.env, p.run_dir))
+        for proc in self.procs:
+            proc.wait_ready(a.ready_timeout)
+
+    def spin_until(self, cond, timeout: float, what: str) -> None:
+        import rclpy
+
+        deadline = time.monotonic() + timeout
+        while not cond():
+            if self.stop_requested:
+                raise Interrupted()
+            for p in self.procs:
+                if p.returncode is not None:
+                    raise RuntimeError(
+                        f"{p.name} exited with status {p.returncode} while waiting for {what}:\n{p.tail()}")
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+
+    def connect(self):
+        """Subscribe to the days' metrics and the mapper's info; wait for every node; return the start_day client."""
+        from std_srvs.srv import Trigger
+
+        from sim_node import topics as T
+
+        a, node = self.args, self.node
+        for topic, sink in ((T.DAY_METRICS, self.metrics_msgs), (T.MAPPER_INFO, self.mapper_info)):
+            node.create_subscription(T.message_class(T.TYPES[topic]), topic, sink.append, T.qos(topic))
+        client = node.create_client(Trigger, T.START_DAY_SERVICE)
+        self.spin_until(lambda: client.service_is_ready(), a.ready_timeout, "the simulator's start_day service")
+        if not a.no_mapper:
+            self.spin_until(lambda: bool(self.mapper_info), a.ready_timeout, "the mapper to accept the floor")
+        want_subs = (0 if a.no_mapper else 1) + (0 if a.no_record else 1)
+        self.spin_until(lambda: node.count_subscribers(T.FLOOR_STATE) >= want_subs, a.ready_timeout,
+                        "the mapper and recorder to subscribe")
+        if not a.no_record:
+            self.spin_until(lambda: node.count_subscribers(T.ASSIGNMENT) >= 2, a.ready_timeout,
+                            "the recorder to subscribe to the assignments")
+        print(f"ready: domain {self.plan.domain}, run directory {self.plan.run_dir}", file=self.say_to, flush=True)
+        return client
+
+    def run_days(self, client, days: list[dict]) -> None:
+        """Every day of the plan, one after the other; each day's metrics go into ``days`` as they arrive."""
+        from sim_node.scenario import Scenario
+
+        a = self.args
+        n_steps = Scenario.load(a.scenario).config.floor.n_steps
+        per_day = n_steps * (a.assignment_timeout if a.mode == "lockstep" else a.step_period) + 60
+        for d in range(self.plan.n_days):
+            m = self.run_day(client, d, per_day)
+            days.append(m)
+            print(
+                f"day {m['day']} ({m['date']}, group {m['group']}): "
+                f"recirculation {100 * m['recirculation_rate']:.2f}%, "
+                f"throughput {m['throughput']}, fallback steps {m['fallback_steps']}", file=self.say_to, flush=True,
+            )
+
+    def run_day(self, client, d: int, timeout: float) -> dict:
+        from std_srvs.srv import Trigger
+
+        from sim_node import topics as T
+
+        fut = client.call_async(Trigger.Request())
+        self.spin_until(fut.done, 30, "start_day to answer")
+        if not fut.result().success:
+            raise RuntimeError(f"the simulator refused day {d}: {fut.result().message}")
+        self.spin_until(lambda: len(self.metrics_msgs) > d, timeout, f"day {d} to finish")
+        return T.parse_day_metrics(self.metrics_msgs[d])
+
+    def shutdown(self) -> list[str]:
+        """Destroy the launcher's node, stop every process; return a line for each that failed."""
+        import rclpy
+
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+        failed = []
+        # the recorder stops last, so it hears everything the others sent
+        for p in sorted(self.procs, key=lambda p: p.name == "recorder"):
+            code = p.stop()
+            if code not in (0, None):
+                failed.append(f"{p.name} exited with status {code} (log: {p.log_path})")
+        return failed
+
+
+def print_results(args: argparse.Namespace, plan: Plan, days: list[dict], failed: list[str]) -> None:
+    from chute_mapper.mapping.evaluation import format_table
+
+    if days:
+        if args.json:
+            bag = None if args.no_record else str(plan.bag)
+            print(json.dumps({"days": days, "bag": bag, "run_dir": str(plan.run_dir)}, indent=2))
+        else:
+            keys = ("recirculation_rate", "throughput", "recirculation_amount", "missed_departure", "chutes_assigned",
+                    "fallback_steps")
+            rows = [(f"{m['day']} ({m['date']})", m) for m in days]
+            rows.append(("mean", {k: sum(m[k] for m in days) / len(days) for k in keys}))
+            print(f"\nscenario {args.scenario}, model {args.model}, {args.mode}, seed {args.seed}")
+            print(format_table(rows, first="day"))
+    if not args.no_record and plan.bag.exists() and not args.json:
+        print(f"bag: {plan.bag}")
+    for f in failed:
+        print(f"failed: {f}", file=sys.stderr)
+
+
+def run(args: argparse.Namespace) -> int:
+    plan = make_plan(args)
+    adopt_ros_env(plan.env)
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from sim_node import topics as T
-    from chute_mapper.mapping.evaluation import format_table
-
-    stop = {"flag": False}
-    say_to = sys.stderr if args.json else sys.stdout  # with --json, stdout holds only the JSON
-
-    def on_signal(*_):
-        stop["flag"] = True
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    procs: list[NodeProcess] = []
+    launcher = Launcher(args, plan)
+    signal.signal(signal.SIGINT, launcher.request_stop)
+    signal.signal(signal.SIGTERM, launcher.request_stop)
     failed: list[str] = []
     days: list[dict] = []
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("sim_and_mapper_launcher")
+    launcher.node = rclpy.create_node("sim_and_mapper_launcher")
     try:
-        if not args.no_record:
-            procs.append(NodeProcess.node("recorder", "recorder", {"output": str(bag)}, env, run_dir))
-        sim_params = {
-            "scenario": args.scenario, "group": args.group, "seed": args.seed, "mode": args.mode,
-            "assignment_timeout_s": args.assignment_timeout, "step_period_s": args.step_period, "source": args.source,
-            "history_dates": history_dates, "days": 0,
-        }
-        procs.append(NodeProcess.node("sim_node", "sim_node", sim_params, env, run_dir))
-        if not args.no_mapper:
-            procs.append(NodeProcess.node("mapper_node", "mapper_node", {"model": args.model, "solver": args.solver}, env, run_dir))
-        for p in procs:
-            p.wait_ready(args.ready_timeout)
-        metrics_msgs: list = []
-        mapper_info: list = []
-        node.create_subscription(T.message_class(T.TYPES[T.DAY_METRICS]), T.DAY_METRICS, metrics_msgs.append, T.qos(T.DAY_METRICS))
-        node.create_subscription(T.message_class(T.TYPES[T.MAPPER_INFO]), T.MAPPER_INFO, mapper_info.append, T.qos(T.MAPPER_INFO))
-        from std_srvs.srv import Trigger
-
-        client = node.create_client(Trigger, T.START_DAY_SERVICE)
-
-        def spin_until(cond, timeout, what):
-            deadline = time.monotonic() + timeout
-            while not cond():
-                if stop["flag"]:
-                    raise Interrupted()
-                for p in procs:
-                    if p.returncode is not None:
-                        raise RuntimeError(f"{p.name} exited with status {p.returncode} while waiting for {what}:\n{p.tail()}")
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
-                rclpy.spin_once(node, timeout_sec=0.05)
-
-        spin_until(lambda: client.service_is_ready(), args.ready_timeout, "the simulator's start_day service")
-        if not args.no_mapper:
-            spin_until(lambda: bool(mapper_info), args.ready_timeout, "the mapper to accept the floor")
-        want_subs = (0 if args.no_mapper else 1) + (0 if args.no_record else 1)
-        spin_until(lambda: node.count_subscribers(T.FLOOR_STATE) >= want_subs, args.ready_timeout, "the mapper and recorder to subscribe")
-        if not args.no_record:
-            spin_until(lambda: node.count_subscribers(T.ASSIGNMENT) >= 2, args.ready_timeout, "the recorder to subscribe to the assignments")
-        print(f"ready: domain {domain}, run directory {run_dir}", file=say_to, flush=True)
-        from sim_node.scenario import Scenario
-
-        n_steps = Scenario.load(args.scenario).config.floor.n_steps
-        per_day = n_steps * (args.assignment_timeout if args.mode == "lockstep" else args.step_period) + 60
-        for d in range(n_days):
-            fut = client.call_async(Trigger.Request())
-            spin_until(fut.done, 30, "start_day to answer")
-            if not fut.result().success:
-                raise RuntimeError(f"the simulator refused day {d}: {fut.result().message}")
-            spin_until(lambda: len(metrics_msgs) > d, per_day, f"day {d} to finish")
-            m = T.parse_day_metrics(metrics_msgs[d])
-            days.append(m)
-            print(
-                f"day {m['day']} ({m['date']}, group {m['group']}): recirculation {100 * m['recirculation_rate']:.2f}%, "
-                f"throughput {m['throughput']}, fallback steps {m['fallback_steps']}", file=say_to, flush=True,
-            )
+        launcher.start_processes()
+        launcher.run_days(launcher.connect(), days)
     except Interrupted:
         print("interrupted: stopping every process", file=sys.stderr, flush=True)
         failed.append("interrupted")
@@ -144,26 +232,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"sim_and_mapper: error: {exc}", file=sys.stderr, flush=True)
         failed.append(str(exc).splitlines()[0])
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-        # the recorder stops last, so it hears everything the others sent
-        for p in sorted(procs, key=lambda p: p.name == "recorder"):
-            code = p.stop()
-            if code not in (0, None):
-                failed.append(f"{p.name} exited with status {code} (log: {p.log_path})")
-    if days:
-        if args.json:
-            print(json.dumps({"days": days, "bag": None if args.no_record else str(bag), "run_dir": str(run_dir)}, indent=2))
-        else:
-            keys = ("recirculation_rate", "throughput", "recirculation_amount", "missed_departure", "chutes_assigned", "fallback_steps")
-            rows = [(f"{m['day']} ({m['date']})", m) for m in days]
-            rows.append(("mean", {k: sum(m[k] for m in days) / len(days) for k in keys}))
-            print(f"\nscenario {args.scenario}, model {args.model}, {args.mode}, seed {args.seed}")
-            print(format_table(rows, first="day"))
-    if not args.no_record and bag.exists() and not args.json:
-        print(f"bag: {bag}")
-    for f in failed:
-        print(f"failed: {f}", file=sys.stderr)
+        failed += launcher.shutdown()
+    print_results(args, plan, days, failed)
     return 130 if "interrupted" in failed else (1 if failed else 0)
 
 

@@ -2,9 +2,13 @@
 
 import re
 
-from chute_mapper.reports.results import PLANS, _paired, _resolved, build
+import pytest
+
+from chute_mapper.reports.claims import paired, resolved
+from chute_mapper.reports.results import PLANS, build
 
 
+@pytest.mark.slow
 def test_quick_report_has_every_section_figure_and_verdict(tmp_path):
     runs, out = tmp_path / "runs", tmp_path / "docs"
     path = build(PLANS["quick"], runs, out, retrain=False)
@@ -27,8 +31,8 @@ def test_quick_report_has_every_section_figure_and_verdict(tmp_path):
 
 
 def test_paired_differences_decide_only_beyond_two_standard_errors():
-    mu, se = _paired([5.0, 6.0, 7.0], [1.0, 2.0, 3.0])
-    assert mu == 4.0 and se == 0.0 and _resolved(mu, se).startswith("resolved")
-    mu, se = _paired([1.0, 9.0], [5.0, 5.0])
-    assert mu == 0.0 and _resolved(mu, se).startswith("not resolved")
-    assert _resolved(*_paired([1.0], [2.0])) == "one seed: not tested"
+    mu, se = paired([5.0, 6.0, 7.0], [1.0, 2.0, 3.0])
+    assert mu == 4.0 and se == 0.0 and resolved(mu, se).startswith("resolved")
+    mu, se = paired([1.0, 9.0], [5.0, 5.0])
+    assert mu == 0.0 and resolved(mu, se).startswith("not resolved")
+    assert resolved(*paired([1.0], [2.0])) == "one seed: not tested"

@@ -16,6 +16,8 @@ import pytest
 from conftest import DOMAIN, ROOT
 from launch_scripts.processes import NodeProcess, ros_env
 
+pytestmark = pytest.mark.ros  # every test here starts real node processes talking over DDS
+
 PY = sys.executable
 LAUNCHER = ROOT / "launch_scripts" / "sim_and_mapper.py"
 REPLAY = ROOT / "launch_scripts" / "replay.py"

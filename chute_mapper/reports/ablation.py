@@ -2,6 +2,9 @@
 
 Rebuild: .venv/bin/python -m chute_mapper.reports.ablation --runs runs/ablation --out docs
 (about half an hour on a 2-core machine; finished runs under --runs are reused).
+
+Each floor's section is measured first (``measure_*``: training and evaluation, returning a dataclass) and
+written second (``*_markdown``: the table), so the numbers can be checked without the Markdown.
 """
 
 from __future__ import annotations
@@ -9,80 +12,121 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from sim_node.scenario import Scenario
-
+from chute_mapper.learning.learned_policy import load_policy
+from chute_mapper.learning.training.config import TrainConfig, default_train_config
 from chute_mapper.mapping.baselines import ForecastStaticPolicy, ReactivePolicy
 from chute_mapper.mapping.evaluation import evaluate, summarise
-from chute_mapper.learning.learned_policy import load_policy
-from chute_mapper.learning.model_io import read_manifest
-from chute_mapper.learning.training.config import default_train_config
-from chute_mapper.learning.training.train import train
+from chute_mapper.reports.runs import is_complete, train_run
+from sim_node.scenario import Scenario
 
 COMMAND = ".venv/bin/python -m chute_mapper.reports.ablation --runs runs/ablation --out docs"
+SIMPLIFIED_TDS = ("joint", "per_agent", "priced")
+LARGE_SETTINGS = (("per_agent", "q_noise"), ("joint", "q_noise"), ("per_agent", "per_agent"),
+                  ("per_agent", "uniform_joint"))
 
 
-def _run(algo, sc, cfg, out: Path, groups, seed=0) -> Path:
-    try:
-        read_manifest(out)
-        return out
-    except Exception:  # noqa: BLE001 - train it
-        pass
-    train(algo, sc, cfg, seed, out, groups=groups, command=f"(ablation) {algo}", summary_days=0, progress=False)
+def _run(algo: str, sc: Scenario, cfg: TrainConfig, out: Path, groups, seed: int = 0) -> Path:
+    """The run at ``out``, trained first unless it is already finished."""
+    if not is_complete(out):
+        train_run(algo, sc, cfg, seed, out, groups=groups, command=f"(ablation) {algo}", summary_days=0)
     return out
 
 
-def simplified(runs: Path, days: int) -> list[str]:
+@dataclass
+class SimplifiedAblation:
+    """Recirculation rates (fractions) of each TD target on the simplified floor."""
+
+    episodes: int
+    days: int
+    alone: dict[str, tuple[float, float]]  # td -> % rate of the group-specific policy on group 1 and on group 9
+    all_groups: dict[str, dict]  # td -> ``summarise`` of MARL trained on all groups
+    optimum: dict[int, float]  # 0-based group -> the static plan from its own forecast
+
+
+@dataclass
+class LargeAblation:
+    """Recirculation rates of MARL (Year 4) per TD target and exploration on the large-scale floor."""
+
+    episodes: int
+    days: int
+    reactive: dict  # ``summarise`` of the reactive baseline on the Year-4 groups
+    settings: dict[tuple[str, str], dict]  # (td, exploration) -> ``summarise`` of the trained policy
+
+
+def measure_simplified(runs: Path, days: int) -> SimplifiedAblation:
+    """Train each TD target on groups 1 and 9 alone and on all groups, and test them."""
     sc = Scenario.load("simplified")
     base = default_train_config("simplified")
     floor = sc.floor()
     own = ForecastStaticPolicy(sc.config.floor, sc.groups, sc.years(), "group")
     opt = {g: evaluate(floor, own, [g], days, [0], sc.groups.labels)[0].mean("recirculation_rate") for g in (0, 8)}
+
+    def test(p: Path, groups: list[int]):
+        return evaluate(floor, load_policy(p, sc.config.floor), groups, days, [0], sc.groups.labels)
+
+    alone, all_groups = {}, {}
+    for td in SIMPLIFIED_TDS:
+        cfg = base.with_overrides(td=td, double_q=(td == "joint"))
+        cells = []
+        for g in (0, 8):
+            p = _run("marl", sc, cfg, runs / "simplified" / f"{td}_group{g + 1}", [g])
+            cells.append(100 * test(p, [g])[0].mean("recirculation_rate"))
+        alone[td] = (cells[0], cells[1])
+        p = _run("marl", sc, cfg, runs / "simplified" / f"{td}_all", list(range(9)))
+        all_groups[td] = summarise(test(p, list(range(9))))
+    return SimplifiedAblation(base.episodes, days, alone, all_groups, opt)
+
+
+def simplified_markdown(a: SimplifiedAblation) -> list[str]:
     L = [
         "## Simplified floor: the TD target",
         "",
-        f"{base.episodes} episodes, seed 0, tested on {days} day(s) per group. Group-specific policies are tested on "
+        f"{a.episodes} episodes, seed 0, tested on {a.days} day(s) per group. Group-specific policies are tested on "
         "their own group; the static plan from the group's own forecast is close to that group's optimum.",
         "",
         "| TD target | group 1 (mu=-4) alone | group 9 (mu=4) alone | MARL on all groups: mean | MARL: worst group |",
         "|---|---|---|---|---|",
     ]
-    for td in ("joint", "per_agent", "priced"):
-        cfg = base.with_overrides(td=td, double_q=(td == "joint"))
-        cells = []
-        for g in (0, 8):
-            p = _run("marl", sc, cfg, runs / "simplified" / f"{td}_group{g + 1}", [g])
-            cells.append(100 * evaluate(floor, load_policy(p, sc.config.floor), [g], days, [0], sc.groups.labels)[0].mean("recirculation_rate"))
-        p = _run("marl", sc, cfg, runs / "simplified" / f"{td}_all", list(range(9)))
-        s = summarise(evaluate(floor, load_policy(p, sc.config.floor), list(range(9)), days, [0], sc.groups.labels))
-        L.append(f"| {td}{' (double DQN)' if td == 'joint' else ''} | {cells[0]:.2f} | {cells[1]:.2f} | {100 * s['mean']:.2f} | {100 * s['worst']:.2f} |")
-    L.append(f"| static plan from the group's own forecast | {100 * opt[0]:.2f} | {100 * opt[8]:.2f} | | |")
+    for td in SIMPLIFIED_TDS:
+        (g1, g9), s = a.alone[td], a.all_groups[td]
+        L.append(f"| {td}{' (double DQN)' if td == 'joint' else ''} | {g1:.2f} | {g9:.2f} | {100 * s['mean']:.2f} | "
+                 f"{100 * s['worst']:.2f} |")
+    L.append(f"| static plan from the group's own forecast | {100 * a.optimum[0]:.2f} | {100 * a.optimum[8]:.2f} | | |")
     L.append("")
     return L
 
 
-def large(runs: Path, days: int, episodes: int) -> list[str]:
+def measure_large(runs: Path, days: int, episodes: int) -> LargeAblation:
+    """Train MARL on Year 4 with each TD target and exploration, and test it and the reactive rule there."""
     sc = Scenario.load("large_scale")
     base = default_train_config("large_scale").with_overrides(episodes=episodes)
     floor = sc.floor()
     y4 = [g for g, y in enumerate(sc.years()) if y == 4]
     reactive = summarise(evaluate(floor, ReactivePolicy(sc.config.floor), y4, days, [0], sc.groups.labels))
+    settings = {}
+    for td, expl in LARGE_SETTINGS:
+        cfg = base.with_overrides(td=td, exploration=expl)
+        p = _run("marl", sc, cfg, runs / "large_scale" / f"{td}_{expl}", y4)
+        pol = load_policy(p, sc.config.floor)
+        settings[td, expl] = summarise(evaluate(floor, pol, y4, days, [0], sc.groups.labels))
+    return LargeAblation(episodes, days, reactive, settings)
+
+
+def large_markdown(a: LargeAblation) -> list[str]:
     L = [
         "## Large-scale floor: the TD target and the exploration",
         "",
-        f"MARL trained on Year 4 for {episodes} episodes (seed 0), tested on {days} day(s) of each Year-4 group; "
-        f"recirculation rate %. The reactive baseline there: {100 * reactive['mean']:.2f}% (worst {100 * reactive['worst']:.2f}%).",
+        f"MARL trained on Year 4 for {a.episodes} episodes (seed 0), tested on {a.days} day(s) of each Year-4 group; "
+        f"recirculation rate %. The reactive baseline there: {100 * a.reactive['mean']:.2f}% "
+        f"(worst {100 * a.reactive['worst']:.2f}%).",
         "",
         "| TD target | exploration | mean | worst group |",
         "|---|---|---|---|",
     ]
-    for td, expl in (("per_agent", "q_noise"), ("joint", "q_noise"), ("per_agent", "per_agent"), ("per_agent", "uniform_joint")):
-        cfg = base.with_overrides(td=td, exploration=expl)
-        p = _run("marl", sc, cfg, runs / "large_scale" / f"{td}_{expl}", y4)
-        s = summarise(evaluate(floor, load_policy(p, sc.config.floor), y4, days, [0], sc.groups.labels))
+    for (td, expl), s in a.settings.items():
         L.append(f"| {td} | {expl} | {100 * s['mean']:.2f} | {100 * s['worst']:.2f} |")
     L.append("")
     return L
@@ -96,11 +140,13 @@ def main(argv=None) -> int:
     p.add_argument("--large-episodes", type=int, default=100)
     args = p.parse_args(argv)
     runs, out = Path(args.runs), Path(args.out)
-    body = simplified(runs, args.days) + large(runs, args.days, args.large_episodes)
+    body = simplified_markdown(measure_simplified(runs, args.days))
+    body += large_markdown(measure_large(runs, args.days, args.large_episodes))
     head = [
         "# Learner settings: the measurements behind them",
         "",
-        f"Generated by `{COMMAND}` ({dt.date.today().isoformat()}). What the settings are and why: [learning.md](learning.md).",
+        f"Generated by `{COMMAND}` ({dt.date.today().isoformat()}). What the settings are and why: "
+        "[learning.md](learning.md).",
         "",
     ]
     out.mkdir(parents=True, exist_ok=True)

@@ -10,14 +10,12 @@ import datetime as dt
 import sys
 
 import numpy as np
-
 from scipy.optimize import nnls
-
-from sim_node.floor import FloorDynamics
-from sim_node.scenario import Scenario
 
 from chute_mapper.mapping.baselines import forecast_distribution, make_baseline
 from chute_mapper.mapping.runner import simulate
+from sim_node.floor import FloorDynamics
+from sim_node.scenario import Scenario
 
 COMMAND = ".venv/bin/python -m chute_mapper.reports.baselines --days {days} --out docs/baselines.md"
 
@@ -41,7 +39,7 @@ def floor_facts() -> list[str]:
     busiest = sp.max(axis=1)
     k = simple.config.floor.chute_capacity
     lines += [
-        f"* simplified, expected packages a step at the busiest destination, per group (mu = -4..4): "
+        "* simplified, expected packages a step at the busiest destination, per group (mu = -4..4): "
         + ", ".join(f"{v:.0f}" for v in busiest)
         + f"; groups whose busiest destination needs a second chute at capacity {k}: "
         + ", ".join(simple.groups.labels[g] for g in np.flatnonzero(busiest > k)),
@@ -76,6 +74,78 @@ def floor_facts() -> list[str]:
     return lines
 
 
+def _baseline_metrics(sc: Scenario, plan: str, days: int) -> list[list[dict]]:
+    """Each group's mean metrics under the four baselines (the static plan from the group's own forecast, from
+    the floor's ``plan`` forecast, reactive, random)."""
+    cfg, groups, years = sc.config.floor, sc.groups, sc.years()
+    table = []
+    for g in range(len(groups)):
+        cols = []
+        for pol, fc in (("static", "group"), ("static", plan), ("reactive", None), ("random", None)):
+            f = forecast_distribution(groups, years, fc, g) if fc else None
+            cols.append(_rate(sc, make_baseline(pol, cfg, f, seed=0), g, days))
+        table.append(cols)
+    return table
+
+
+def _rates_pct(table: list[list[dict]]) -> np.ndarray:
+    """(group, baseline) recirculation rates in %."""
+    return np.array([[100 * c["recirculation_rate"] for c in row] for row in table])
+
+
+def _baseline_table(name: str, plan: str, labels: list[str], table: list[list[dict]]) -> list[str]:
+    """Per group rate (throughput) under each baseline, then the mean and the worst group."""
+    lines = [f"## `{name}`", ""]
+    head = f"| group | label | static (own forecast) | static ({plan} forecast) | reactive | random |"
+    lines += [head, "|" + "---|" * 6]
+    for g, cols in enumerate(table):
+        cells = " | ".join(f"{100 * c['recirculation_rate']:.2f} ({c['throughput']:.0f})" for c in cols)
+        lines.append(f"| {g + 1} | {labels[g]} | {cells} |")
+    rates = _rates_pct(table)
+    return lines + [
+        "",
+        "| | static (own) | static (" + plan + ") | reactive | random |",
+        "|---|---|---|---|---|",
+        "| mean | " + " | ".join(f"{v:.2f}" for v in rates.mean(axis=0)) + " |",
+        "| worst group | " + " | ".join(f"{v:.2f}" for v in rates.max(axis=0)) + " |",
+        "",
+    ]
+
+
+def _induction_shift(rates: np.ndarray, years: list[int]) -> list[str]:
+    """The large-scale floor: what a static plan tuned on Year 4 loses on the older years."""
+    y = np.array(years)
+    old, new = rates[y < 4], rates[y == 4]
+
+    def row(label: str, r: np.ndarray) -> str:
+        return f"| {label} | {r[:, 1].mean():.2f} | {r[:, 0].mean():.2f} | {r[:, 1].mean() - r[:, 0].mean():+.2f} |"
+
+    return [
+        "### The induction shift",
+        "",
+        "A static plan tuned on Year 4 (the latest year) against a plan tuned on each group's own",
+        "distribution, recirculation rate in %:",
+        "",
+        "| evaluated on | plan tuned on Year 4 | plan tuned on the group | Year-4 plan's excess |",
+        "|---|---|---|---|",
+        row("Years 1-3 (16 groups)", old),
+        row("Year 4 (5 groups)", new),
+        "",
+        "Per year (Year-4 plan, mean over the year's groups): "
+        + ", ".join(f"Year {k}: {rates[y == k, 1].mean():.2f}" for k in (1, 2, 3, 4))
+        + ".",
+        "",
+    ]
+
+
+MIXTURE_NOTE = [
+    "The mixture forecast is what an operator who does not know the day's group would plan from;",
+    "on the simplified floor chutes are never released, so a plan committed at the first step",
+    "cannot recover when the busiest destination needs a second chute (the low-mean groups).",
+    "",
+]
+
+
 def build(days: int) -> str:
     lines = [
         "# The simulated floors: facts, baseline policies, the induction shift",
@@ -88,55 +158,12 @@ def build(days: int) -> str:
     lines += floor_facts()
     for name, plan in (("simplified", "mixture"), ("large_scale", "year4")):
         sc = Scenario.load(name)
-        cfg, groups, years = sc.config.floor, sc.groups, sc.years()
-        lines += [f"## `{name}`", ""]
-        head = f"| group | label | static (own forecast) | static ({plan} forecast) | reactive | random |"
-        lines += [head, "|" + "---|" * 6]
-        table = []
-        for g in range(len(groups)):
-            cols = []
-            for pol, fc in (("static", "group"), ("static", plan), ("reactive", None), ("random", None)):
-                f = forecast_distribution(groups, years, fc, g) if fc else None
-                m = _rate(sc, make_baseline(pol, cfg, f, seed=0), g, days)
-                cols.append(m)
-            table.append(cols)
-            cells = " | ".join(f"{100 * c['recirculation_rate']:.2f} ({c['throughput']:.0f})" for c in cols)
-            lines.append(f"| {g + 1} | {groups.labels[g]} | {cells} |")
-        rates = np.array([[100 * c["recirculation_rate"] for c in row] for row in table])
-        lines += [
-            "",
-            "| | static (own) | static (" + plan + ") | reactive | random |",
-            "|---|---|---|---|---|",
-            "| mean | " + " | ".join(f"{v:.2f}" for v in rates.mean(axis=0)) + " |",
-            "| worst group | " + " | ".join(f"{v:.2f}" for v in rates.max(axis=0)) + " |",
-            "",
-        ]
+        table = _baseline_metrics(sc, plan, days)
+        lines += _baseline_table(name, plan, sc.groups.labels, table)
         if name == "large_scale":
-            y = np.array(years)
-            old, new = rates[y < 4], rates[y == 4]
-            lines += [
-                "### The induction shift",
-                "",
-                "A static plan tuned on Year 4 (the latest year) against a plan tuned on each group's own",
-                "distribution, recirculation rate in %:",
-                "",
-                "| evaluated on | plan tuned on Year 4 | plan tuned on the group | Year-4 plan's excess |",
-                "|---|---|---|---|",
-                f"| Years 1-3 (16 groups) | {old[:, 1].mean():.2f} | {old[:, 0].mean():.2f} | {old[:, 1].mean() - old[:, 0].mean():+.2f} |",
-                f"| Year 4 (5 groups) | {new[:, 1].mean():.2f} | {new[:, 0].mean():.2f} | {new[:, 1].mean() - new[:, 0].mean():+.2f} |",
-                "",
-                "Per year (Year-4 plan, mean over the year's groups): "
-                + ", ".join(f"Year {k}: {rates[y == k, 1].mean():.2f}" for k in (1, 2, 3, 4))
-                + ".",
-                "",
-            ]
+            lines += _induction_shift(_rates_pct(table), sc.years())
         else:
-            lines += [
-                "The mixture forecast is what an operator who does not know the day's group would plan from;",
-                "on the simplified floor chutes are never released, so a plan committed at the first step",
-                "cannot recover when the busiest destination needs a second chute (the low-mean groups).",
-                "",
-            ]
+            lines += MIXTURE_NOTE
     return "\n".join(lines)
 
 

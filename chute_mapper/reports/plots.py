@@ -32,7 +32,9 @@ def bars_by_group(table: dict[str, list[float]], groups: Sequence[int], ylabel: 
     return path
 
 
-def lines(series: dict[str, tuple[Sequence[float], Sequence[float]]], xlabel: str, ylabel: str, title: str, path: Path, logx: bool = False) -> Path:
+def lines(series: dict[str, tuple[Sequence[float], Sequence[float]]], xlabel: str, ylabel: str, title: str,
+          path: Path, logx: bool = False) -> Path:
+    """One line per series; ``series[name]`` is its (x, y)."""
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     for name, (x, y) in series.items():
         ax.plot(x, y, label=name, lw=1.4)

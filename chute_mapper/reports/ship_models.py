@@ -14,10 +14,9 @@ import shutil
 import sys
 from pathlib import Path
 
-from sim_node.scenario import Scenario
-
 from chute_mapper.learning.model_io import MANIFEST, WEIGHTS, load_model, read_manifest
 from chute_mapper.learning.training.train import summary
+from sim_node.scenario import Scenario
 
 PACKAGE_MODELS = Path(__file__).resolve().parents[1] / "models"
 
