@@ -16,12 +16,16 @@ import time
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
-from sim_node.scenario import Scenario  # noqa: E402
-
 from chute_mapper.learning.training.cb import train_cb  # noqa: E402
 from chute_mapper.learning.training.config import default_train_config  # noqa: E402
-from chute_mapper.learning.training.groups import BanditGroups, EpisodeGroups, ExhaustiveGroups, RandomGroups  # noqa: E402
+from chute_mapper.learning.training.groups import (  # noqa: E402
+    BanditGroups,
+    EpisodeGroups,
+    ExhaustiveGroups,
+    RandomGroups,
+)
 from chute_mapper.learning.training.loop import reward_scale, train_vdn  # noqa: E402
+from sim_node.scenario import Scenario  # noqa: E402
 
 
 def timed(fn):
@@ -39,7 +43,8 @@ def bench(name: str, episodes: int, cb_episodes: int, scale_to: int | None) -> N
     cb, t_cb = timed(lambda: train_cb(sc, cfg, marl.net, 0, progress=False))
     _, t_drcb = timed(lambda: train_vdn(sc, cfg, BanditGroups(cb.net), 0, progress=False))
     _, t_rand = timed(lambda: train_vdn(sc, cfg, RandomGroups(G, 0), 0, progress=False))
-    ex, t_exh = timed(lambda: train_vdn(sc, cfg, ExhaustiveGroups(cfg.worst_case, cfg.gamma, reward_scale(sc), None), 0, progress=False))
+    exhaustive = ExhaustiveGroups(cfg.worst_case, cfg.gamma, reward_scale(sc), None)
+    ex, t_exh = timed(lambda: train_vdn(sc, cfg, exhaustive, 0, progress=False))
     f = (scale_to / episodes) if scale_to else 1.0
     unit = f"scaled from {episodes} to {scale_to} episodes" if scale_to else f"{episodes} episodes"
     print(f"{name} ({unit}; Q_CB {cb_episodes} episodes{', scaled alike' if scale_to else ''}), wall time in s")

@@ -77,7 +77,7 @@ def print_run(result: RunResult, scenario: Scenario, as_json: bool, extra: dict 
 def cmd_train(args: argparse.Namespace) -> int:
     from chute_mapper.learning.training.config import default_train_config, load_train_config
     from chute_mapper.learning.training.loop import reward_scale
-    from chute_mapper.learning.training.train import parse_groups, train
+    from chute_mapper.learning.training.train import TrainJob, parse_groups, run_job
 
     seed_transitions, extra = None, None
     if args.from_bags:
@@ -97,8 +97,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             "seed_transitions": len(seed_transitions),
         }}
         print(f"{len(data.days)} recorded days from {len(data.bags)} bag(s) in {len(scenario.groups)} groups "
-              f"({', '.join(scenario.groups.labels)}); {len(seed_transitions)} recorded transitions seed the replay buffer"
-              + (f"; skipped {len(data.skipped)} bag(s)" if data.skipped else ""))
+              f"({', '.join(scenario.groups.labels)}); {len(seed_transitions)} recorded transitions seed the "
+              "replay buffer" + (f"; skipped {len(data.skipped)} bag(s)" if data.skipped else ""))
     else:
         scenario = _load_scenario(args.scenario)
     try:
@@ -110,13 +110,13 @@ def cmd_train(args: argparse.Namespace) -> int:
         groups = parse_groups(args.groups, scenario)
         if args.algo == "drmarl" and args.group_selection is None:
             raise UsageError("--algo drmarl needs --group-selection cb|random|exhaustive")
-        run = train(
+        run = run_job(TrainJob(
             args.algo, scenario, cfg, args.seed, Path(args.out), groups=groups, group_selection=args.group_selection,
             marl_model=Path(args.marl_model) if args.marl_model else None,
             cb_model=Path(args.cb_model) if args.cb_model else None,
             command=args.command_line, summary_days=args.summary_days, progress=not args.no_progress,
             seed_transitions=seed_transitions, extra_manifest=extra,
-        )
+        ))
     except (ConfigError, ModelError) as exc:
         raise UsageError(str(exc)) from None
     t = run.manifest.get("training", {})
@@ -124,19 +124,21 @@ def cmd_train(args: argparse.Namespace) -> int:
     ev = run.manifest.get("evaluation")
     if ev and "mean_recirculation_rate" in ev:
         print(
-            f"test days: mean recirculation {100 * ev['mean_recirculation_rate']:.2f}% +- {100 * ev['std_recirculation_rate']:.2f}%, "
+            f"test days: mean recirculation {100 * ev['mean_recirculation_rate']:.2f}% "
+            f"+- {100 * ev['std_recirculation_rate']:.2f}%, "
             f"worst group {ev['worst_group']}: {100 * ev['worst_recirculation_rate']:.2f}%"
         )
     elif ev and "abs_error_pct" in ev:
-        print(f"Q_CB on test days: mean abs error {ev['abs_error_pct']:.3f}% of a step's packages, worst group found {100 * ev['argmin_hit_rate']:.1f}% of steps")
+        print(f"Q_CB on test days: mean abs error {ev['abs_error_pct']:.3f}% of a step's packages, "
+              f"worst group found {100 * ev['argmin_hit_rate']:.1f}% of steps")
     return 0
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from chute_mapper.mapping.evaluation import evaluate, summarise
     from chute_mapper.learning.learned_policy import load_policy
-    from chute_mapper.reports.plots import bars_by_group
     from chute_mapper.learning.training.train import parse_groups
+    from chute_mapper.mapping.evaluation import evaluate, summarise
+    from chute_mapper.reports.plots import bars_by_group
 
     scenario = _load_scenario(args.scenario)
     cfg = scenario.config.floor
@@ -172,8 +174,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         while name in results:  # two models of the same name: tell them apart
             name, k = f"{pol.name} #{k}", k + 1
         results[name] = evaluate(floor, pol, groups, args.days, seeds, scenario.groups.labels)
+    keys = ("recirculation_rate", "throughput", "recirculation_amount")
     out = {
-        name: {"groups": [r.to_dict() for r in rows], "summary": {k: summarise(rows, k) for k in ("recirculation_rate", "throughput", "recirculation_amount")}}
+        name: {"groups": [r.to_dict() for r in rows], "summary": {k: summarise(rows, k) for k in keys}}
         for name, rows in results.items()
     }
     if args.out:
@@ -185,12 +188,25 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             for v in out.values():
                 w.writerows(v["groups"])
         nums = [g + 1 for g in groups]
-        bars_by_group({n: [100 * r.mean("recirculation_rate") for r in rows] for n, rows in results.items()}, nums, "recirculation rate (%)", f"{scenario.name}: recirculation rate by group", od / "recirculation_rate.png")
-        bars_by_group({n: [r.mean("throughput") for r in rows] for n, rows in results.items()}, nums, "packages sorted a day", f"{scenario.name}: throughput by group", od / "throughput.png")
+        bars_by_group({n: [100 * r.mean("recirculation_rate") for r in rows] for n, rows in results.items()}, nums,
+                      "recirculation rate (%)", f"{scenario.name}: recirculation rate by group",
+                      od / "recirculation_rate.png")
+        bars_by_group({n: [r.mean("throughput") for r in rows] for n, rows in results.items()}, nums,
+                      "packages sorted a day", f"{scenario.name}: throughput by group", od / "throughput.png")
     if args.json:
         print(json.dumps({"scenario": scenario.name, "days": args.days, "seeds": seeds, "policies": out}, indent=2))
         return 0
     print(f"scenario {scenario.name}: {args.days} day(s) x seeds {seeds} per group")
+    _print_evaluation(scenario, groups, results)
+    if args.out:
+        print(f"wrote {Path(args.out) / 'evaluation.csv'}, recirculation_rate.png, throughput.png")
+    return 0
+
+
+def _print_evaluation(scenario: Scenario, groups: list[int], results: dict) -> None:
+    """``evaluate``'s table: one row per group, one column per policy, then mean, std and worst group."""
+    from chute_mapper.mapping.evaluation import summarise
+
     names = list(results)
     w = 30
     head = f"{'group':>6s} {'label':>11s} " + " ".join(f"{n[:w]:>{w}s}" for n in names)
@@ -199,7 +215,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     print("-" * len(head))
     for k, g in enumerate(groups):
         cells = " ".join(
-            f"{100 * r.mean('recirculation_rate'):>10.2f} ({r.mean('throughput'):>8.0f}, {r.mean('recirculation_amount'):>7.0f})"
+            f"{100 * r.mean('recirculation_rate'):>10.2f} "
+            f"({r.mean('throughput'):>8.0f}, {r.mean('recirculation_amount'):>7.0f})"
             for r in (results[n][k] for n in names)
         )
         print(f"{g + 1:>6d} {scenario.groups.labels[g]:>11s} {cells}")
@@ -207,9 +224,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     for label, key in (("mean", "mean"), ("std", "std"), ("worst", "worst")):
         cells = " ".join(f"{100 * summarise(results[n])[key]:>{w}.2f}" for n in names)
         print(f"{label:>18s} {cells}")
-    if args.out:
-        print(f"wrote {Path(args.out) / 'evaluation.csv'}, recirculation_rate.png, throughput.png")
-    return 0
 
 
 def cmd_bag_info(args: argparse.Namespace) -> int:

@@ -166,6 +166,14 @@ class StepOutcome:
     rewards: np.ndarray  # per agent: -recirc_i - chute_cost * a_i
 
 
+def agent_rewards(recirculated, actions, chute_cost: float) -> np.ndarray:
+    """Step 6: each destination's reward, -recirc_i - chute_cost * a_i (float64, unscaled).
+
+    The one reward formula: the floor's step and the trainers' recorded transitions both use it.
+    """
+    return -np.asarray(recirculated).astype(np.float64) - chute_cost * np.asarray(actions)
+
+
 def validate_actions(actions, budget: int, step: int, cfg: FloorConfig) -> np.ndarray:
     """Return the joint action as int64 (D,), or raise ``InfeasibleActionError`` naming what is wrong."""
     a = np.asarray(actions)
@@ -236,7 +244,7 @@ def advance(dyn: FloorDynamics, st: FloorState, actions: np.ndarray, arrivals: n
         missed = missed + np.where(closed, induct + recirc_buffer, 0)
         induct = np.where(closed, 0, induct)
         recirc_buffer = np.where(closed, 0, recirc_buffer)
-    rewards = -recirc.astype(np.float64) - cfg.chute_cost * actions
+    rewards = agent_rewards(recirc, actions, cfg.chute_cost)
     shape = arrivals.shape
 
     def b(x: np.ndarray) -> np.ndarray:  # a batched step from one copy: views, never written in place

@@ -1,11 +1,18 @@
 import json
-import dataclasses
 
 import pytest
 import torch
 
 from chute_mapper.learning.learned_policy import VDNPolicy, load_policy
-from chute_mapper.learning.model_io import ModelError, floor_signature, load_model, read_manifest, save_model
+from chute_mapper.learning.model_io import (
+    ModelError,
+    floor_signature,
+    load_group_specific,
+    load_model,
+    read_manifest,
+    save_manifest,
+    save_model,
+)
 from chute_mapper.learning.qnet import NetShape, SharedQNet
 from sim_node.floor import FEATURE_NAMES
 
@@ -13,7 +20,8 @@ from sim_node.floor import FEATURE_NAMES
 def _save(tmp_path, cfg, **manifest):
     shape = NetShape(cfg.n_destinations, len(FEATURE_NAMES), cfg.action_max + 1, 4, (8,))
     net = SharedQNet(shape)
-    base = {"kind": "vdn", "name": "t", "scenario": {"name": "x"}, "floor": floor_signature(cfg), "net": shape.to_dict()}
+    base = {"kind": "vdn", "name": "t", "scenario": {"name": "x"}, "floor": floor_signature(cfg),
+            "net": shape.to_dict()}
     base.update(manifest)
     return save_model(tmp_path / "model", net, base), net
 
@@ -79,3 +87,22 @@ def test_weights_that_do_not_match_the_manifest_are_refused(tmp_path, simplified
     (path / "manifest.json").write_text(json.dumps(m))
     with pytest.raises(ModelError, match="does not match the network"):
         load_model(path, cfg)
+
+
+def test_load_model_checks_the_kind_and_a_weightless_manifest_is_a_model_directory(tmp_path, simplified):
+    cfg = simplified.config.floor
+    path, _ = _save(tmp_path, cfg)
+    assert load_model(path, cfg, kind="vdn").manifest["kind"] == "vdn"
+    with pytest.raises(ModelError, match="is a 'vdn' model, not a Q_CB predictor"):
+        load_model(path, cfg, kind="cb")
+    top = {"kind": "group-specific", "name": "gs", "scenario": {"name": "x"}, "floor": floor_signature(cfg),
+           "members": {"0": "model"}}
+    save_manifest(tmp_path, top)
+    text = (tmp_path / "manifest.json").read_text()
+    assert text == json.dumps({"format": "chute_mapper.model/1", **top}, indent=2) + "\n"
+    manifest, members = load_group_specific(tmp_path, cfg)
+    assert manifest["name"] == "gs" and set(members) == {0}
+    with pytest.raises(ModelError, match="not a set of group-specific models"):
+        load_group_specific(path, cfg)
+    with pytest.raises(ModelError, match="one model per group"):
+        load_model(tmp_path, cfg)

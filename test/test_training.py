@@ -1,24 +1,24 @@
 """Trainers on tiny runs: they work end to end, are seeded, and use the budget-constrained target."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from chute_mapper.mapping.allocation import allocate, objective
 from chute_mapper.cli import main
-from chute_mapper.learning.model_io import load_model, read_manifest
+from chute_mapper.learning.model_io import ModelError, load_model, read_manifest
 from chute_mapper.learning.qnet import NetShape, SharedQNet
 from chute_mapper.learning.training.config import ConfigError, TrainConfig, default_train_config, load_train_config
 from chute_mapper.learning.training.controller import VDNController
-from chute_mapper.learning.training.groups import BanditGroups, ExhaustiveGroups
+from chute_mapper.learning.training.curves import CurveLog
+from chute_mapper.learning.training.groups import BanditGroups, EpisodeGroups, ExhaustiveGroups
 from chute_mapper.learning.training.learner import VDNLearner
-from chute_mapper.learning.training.loop import reward_scale, train_vdn
-from chute_mapper.learning.training.groups import EpisodeGroups
-from chute_mapper.learning.training.train import parse_groups, train
-from sim_node.floor import FEATURE_NAMES
+from chute_mapper.learning.training.loop import linear_schedule, reward_scale, train_vdn
+from chute_mapper.learning.training.replay import Batch, ReplayBuffer, Transition, transition_buffer
+from chute_mapper.learning.training.train import ALGOS, TRAINERS, TrainJob, parse_groups, run_job, train
+from chute_mapper.mapping.allocation import allocate, objective
+from sim_node.floor import FEATURE_NAMES, agent_rewards
 
 
 def _tiny_cfg(scenario, **kw):
@@ -126,14 +126,17 @@ def test_train_config_yaml_errors_name_the_field(tmp_path):
     assert load_train_config(p).cb.episodes == 7
 
 
+@pytest.mark.slow
 def test_every_algorithm_writes_a_loadable_model(tmp_path, simplified, capsys):
     cfg = simplified.config.floor
     args = ["--scenario", "simplified", "--episodes", "2", "--seed", "1", "--no-progress", "--summary-days", "1"]
     assert main(["train", "--algo", "marl", "--out", str(tmp_path / "marl"), *args]) == 0
-    assert main(["train", "--algo", "cb", "--marl-model", str(tmp_path / "marl"), "--out", str(tmp_path / "cb"), *args]) == 0
+    assert main(["train", "--algo", "cb", "--marl-model", str(tmp_path / "marl"), "--out", str(tmp_path / "cb"),
+                 *args]) == 0
     for sel in ("cb", "random", "exhaustive"):
         extra = ["--cb-model", str(tmp_path / "cb")] if sel == "cb" else []
-        assert main(["train", "--algo", "drmarl", "--group-selection", sel, *extra, "--out", str(tmp_path / sel), *args]) == 0
+        assert main(["train", "--algo", "drmarl", "--group-selection", sel, *extra, "--out", str(tmp_path / sel),
+                     *args]) == 0
     assert main(["train", "--algo", "group-marl", "--groups", "1,2", "--out", str(tmp_path / "gm"), *args]) == 0
     out = capsys.readouterr().out
     assert "worst group" in out
@@ -143,10 +146,12 @@ def test_every_algorithm_writes_a_loadable_model(tmp_path, simplified, capsys):
         assert m["code_version"]["package"] and m["scenario"]["name"] == "simplified"
         assert m["floor"]["observation"] == list(FEATURE_NAMES) and m["floor"]["action_max"] == 1
         load_model(tmp_path / name, cfg)
-    assert read_manifest(tmp_path / "exhaustive")["training"]["simulated_steps"] == 9 * read_manifest(tmp_path / "exhaustive")["training"]["env_steps"]
+    exhaustive = read_manifest(tmp_path / "exhaustive")["training"]
+    assert exhaustive["simulated_steps"] == 9 * exhaustive["env_steps"]
     assert read_manifest(tmp_path / "gm")["members"] == {"0": "group_01", "1": "group_02"}
-    assert main(["evaluate", "--scenario", "simplified", "--model", str(tmp_path / "random"), "--model", str(tmp_path / "gm"),
-                 "--groups", "1,2", "--days", "1", "--out", str(tmp_path / "ev"), "--json"]) == 0
+    assert main(["evaluate", "--scenario", "simplified", "--model", str(tmp_path / "random"),
+                 "--model", str(tmp_path / "gm"), "--groups", "1,2", "--days", "1", "--out", str(tmp_path / "ev"),
+                 "--json"]) == 0
     ev = json.loads(capsys.readouterr().out)
     assert set(ev["policies"]) == {"drmarl-random", "group-specific"}
     assert (tmp_path / "ev" / "evaluation.csv").exists() and (tmp_path / "ev" / "recirculation_rate.png").exists()
@@ -156,7 +161,8 @@ def test_drmarl_cb_without_a_predictor_trains_the_prerequisites(tmp_path, simpli
     args = ["--scenario", "simplified", "--episodes", "2", "--no-progress", "--summary-days", "1"]
     cfg_file = tmp_path / "cfg.yaml"
     cfg_file.write_text("cb: {episodes: 2}\n")
-    assert main(["train", "--algo", "drmarl", "--group-selection", "cb", "--config", str(cfg_file), "--out", str(tmp_path / "d"), *args]) == 0
+    assert main(["train", "--algo", "drmarl", "--group-selection", "cb", "--config", str(cfg_file),
+                 "--out", str(tmp_path / "d"), *args]) == 0
     m = read_manifest(tmp_path / "d")
     assert m["training"]["prerequisite_wall_s"] > 0
     assert read_manifest(tmp_path / "d" / "prereq_cb")["kind"] == "cb"
@@ -165,5 +171,67 @@ def test_drmarl_cb_without_a_predictor_trains_the_prerequisites(tmp_path, simpli
 def test_bad_train_requests_are_one_line_errors(tmp_path, capsys, simplified):
     assert main(["train", "--algo", "drmarl", "--out", str(tmp_path / "x"), "--episodes", "1"]) == 2
     assert "group-selection" in capsys.readouterr().err
-    assert main(["train", "--algo", "cb", "--marl-model", str(tmp_path / "none"), "--out", str(tmp_path / "y"), "--episodes", "1"]) == 2
+    assert main(["train", "--algo", "cb", "--marl-model", str(tmp_path / "none"), "--out", str(tmp_path / "y"),
+                 "--episodes", "1"]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_linear_schedule_decays_then_holds():
+    assert linear_schedule(1.0, 0.05, 100, 0) == 1.0
+    assert linear_schedule(1.0, 0.05, 100, 50) == 1.0 - 0.95 * 50 / 100
+    assert linear_schedule(1.0, 0.05, 100, 10**6) == 0.05
+    assert linear_schedule(1.0, 0.1, 1.0, 0.25) == 1.0 - 0.9 * 0.25  # duration 1: t is a share of the run
+
+
+def test_curve_log_writes_and_flushes_each_row(tmp_path):
+    path = tmp_path / "sub" / "c.csv"
+    with CurveLog(path, ("a", "b")) as log:
+        log.write({"a": 1, "b": ""})
+        assert path.read_text().splitlines() == ["a,b", "1,"]  # flushed: readable while training runs
+        log.write({"a": 2, "b": 0.5})
+    assert path.read_text().splitlines() == ["a,b", "1,", "2,0.5"] and len(log.rows) == 2
+    with CurveLog(None, ("a",)) as log:  # no file: rows are only kept
+        log.write({"a": 3})
+    assert log.rows == [{"a": 3}]
+
+
+def test_replay_buffer_is_a_typed_ring_that_samples_with_its_generator():
+    buf = transition_buffer(3, n_agents=2, n_features=1, seed=[7, 3])
+    for k in range(5):  # capacity 3: the first two are overwritten
+        s = np.full((2, 1), k, np.float32)
+        buf.add(Transition(s, np.array([k, 0]), np.array([-k, 0.5]), s + 1, k, k == 4, k % 2, np.array([0, 0])))
+    assert len(buf) == 3
+    batch = buf.sample(6)
+    idx = np.random.default_rng([7, 3]).integers(0, 3, 6)  # the same draws as the buffer's own generator
+    assert isinstance(batch, Batch) and batch.s.shape == (6, 2, 1) and batch.done.dtype == np.float32
+    assert np.array_equal(batch.s[:, 0, 0], np.array([3.0, 4.0, 2.0])[idx])
+    assert np.array_equal(batch.budget2, np.array([3, 4, 2])[idx]) and set(batch.done.tolist()) <= {0.0, 1.0}
+    with pytest.raises(ValueError, match="fields"):
+        ReplayBuffer(Batch, 2, {"s": ((1,), np.float32)}, np.random.default_rng(0))
+
+
+def test_the_floor_and_recorded_transitions_share_one_reward(simplified):
+    recirc, a = np.array([[3, 0]]), np.array([[1, 2]])
+    assert np.array_equal(agent_rewards(recirc, a, 2.0), np.array([[-5.0, -4.0]]))
+    floor = simplified.floor()
+    floor.reset(0, 0)
+    act = np.zeros(simplified.config.floor.n_destinations, dtype=np.int64)
+    act[:2] = 1
+    out = floor.step(act)
+    assert np.array_equal(out.rewards, agent_rewards(out.recirculated, act, simplified.config.floor.chute_cost))
+
+
+def test_algorithms_are_a_table_of_trainers(tmp_path, simplified):
+    assert ALGOS == tuple(TRAINERS) == ("marl", "group-marl", "cb", "drmarl")
+    cfg = _tiny_cfg(simplified, episodes=1)
+    job = TrainJob("marl", simplified, cfg, 2, tmp_path / "m", groups=[0], summary_days=0, progress=False)
+    run = run_job(job)
+    assert run.manifest["algo"] == "marl" and run.manifest["training_groups"] == [1]
+    again = train("marl", simplified, cfg, 2, tmp_path / "w", groups=[0], summary_days=0, progress=False)
+    assert (run.path / "weights.safetensors").read_bytes() == (again.path / "weights.safetensors").read_bytes()
+    with pytest.raises(ConfigError, match="unknown algorithm 'ppo'"):
+        run_job(job.but(algo="ppo"))
+    with pytest.raises(ConfigError, match="group-selection"):
+        run_job(job.but(algo="drmarl"))
+    with pytest.raises(ModelError, match="not a Q_CB predictor"):
+        run_job(job.but(algo="drmarl", group_selection="cb", cb_model=run.path))

@@ -1,1 +1,3 @@
-"""Learning: the shared Q' and bandit networks, model directories, and the trainers. The only layer that imports torch."""
+"""Learning: the shared Q' and bandit networks, model directories, and the trainers.
+
+The only layer that imports torch."""

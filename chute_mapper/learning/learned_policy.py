@@ -9,13 +9,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from chute_mapper.learning.model_io import LoadedModel, load_group_specific, load_model, read_manifest
+from chute_mapper.learning.qnet import SharedQNet, q_values
+from chute_mapper.mapping.allocation import allocate
+from chute_mapper.mapping.policy import Policy
 from sim_node.config import FloorConfig
 from sim_node.floor import FloorObservation
-
-from chute_mapper.mapping.allocation import allocate
-from chute_mapper.learning.model_io import LoadedModel, load_group_specific, load_model, read_manifest
-from chute_mapper.mapping.policy import Policy
-from chute_mapper.learning.qnet import SharedQNet
 
 
 @dataclass(frozen=True)
@@ -42,10 +41,8 @@ class VDNPolicy(Policy):
         policy.manifest = m.manifest
         return policy
 
-    @torch.no_grad()
     def q_values(self, features: np.ndarray) -> np.ndarray:
-        x = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))[None]
-        return self.net(x)[0].double().numpy()
+        return q_values(self.net, features)
 
     def decide(self, obs: FloorObservation) -> Decision:
         t0 = time.perf_counter()
@@ -74,7 +71,9 @@ class GroupSpecificPolicy(Policy):
 
     def reset(self, seed, group=None) -> None:
         if group is None or group not in self.members:
-            raise ValueError(f"the group-specific policy needs the day's group and has models for {sorted(g + 1 for g in self.members)}; got {None if group is None else group + 1}")
+            have = sorted(g + 1 for g in self.members)
+            raise ValueError(f"the group-specific policy needs the day's group and has models for {have}; "
+                             f"got {None if group is None else group + 1}")
         self.current = self.members[group]
 
     def act(self, obs: FloorObservation) -> np.ndarray:

@@ -20,12 +20,11 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
+from chute_mapper import __version__
+from chute_mapper.learning.qnet import BanditNet, NetShape, SharedQNet
 from sim_node.config import FloorConfig
 from sim_node.errors import InputError
 from sim_node.floor import FEATURE_NAMES
-
-from chute_mapper import __version__
-from chute_mapper.learning.qnet import BanditNet, NetShape, SharedQNet
 
 FORMAT = "chute_mapper.model/1"
 WEIGHTS = "weights.safetensors"
@@ -42,8 +41,11 @@ def code_version() -> dict[str, Any]:
     commit = None
     dirty = None
     try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5).stdout.strip() or None
-        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True, text=True, timeout=5).stdout.strip())
+        def git(*args: str) -> str:
+            return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=5).stdout.strip()
+
+        commit = git("rev-parse", "HEAD") or None
+        dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
     except (OSError, subprocess.SubprocessError):
         pass
     return {"package": __version__, "git_commit": commit, "git_dirty": dirty}
@@ -58,16 +60,29 @@ def floor_signature(cfg: FloorConfig) -> dict[str, Any]:
     }
 
 
+def _write_manifest(path: Path, full: dict[str, Any]) -> None:
+    tmp = path / f".{MANIFEST}.tmp"
+    tmp.write_text(json.dumps(full, indent=2, sort_keys=False) + "\n")
+    os.replace(tmp, path / MANIFEST)
+
+
 def save_model(path: str | Path, net: torch.nn.Module, manifest: dict[str, Any]) -> Path:
     """Write weights + manifest atomically enough: the manifest is written last."""
     path = Path(path)
     path.mkdir(parents=True, exist_ok=True)
     tensors = {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}
     save_file(tensors, str(path / WEIGHTS))
-    full = {"format": FORMAT, "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"), **manifest}
-    tmp = path / f".{MANIFEST}.tmp"
-    tmp.write_text(json.dumps(full, indent=2, sort_keys=False) + "\n")
-    os.replace(tmp, path / MANIFEST)
+    created = dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
+    _write_manifest(path, {"format": FORMAT, "created": created, **manifest})
+    return path
+
+
+def save_manifest(path: str | Path, manifest: dict[str, Any]) -> Path:
+    """A model directory without weights of its own (kind ``group-specific``: its manifest names the member
+    directories, each a model written by ``save_model``)."""
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    _write_manifest(path, {"format": FORMAT, **manifest})
     return path
 
 
@@ -83,10 +98,12 @@ def read_manifest(path: str | Path) -> dict[str, Any]:
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ModelError(f"{mf} is not valid JSON ({exc})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise ModelError(f"{mf}: 'format' is {data.get('format') if isinstance(data, dict) else None!r}, expected {FORMAT!r}")
+        got = data.get("format") if isinstance(data, dict) else None
+        raise ModelError(f"{mf}: 'format' is {got!r}, expected {FORMAT!r}")
     if data.get("kind") not in KINDS:
         raise ModelError(f"{mf}: 'kind' is {data.get('kind')!r}, expected one of {KINDS}")
-    for key in ("scenario", "floor", "net") if data["kind"] != "group-specific" else ("scenario", "floor", "members"):
+    required = ("scenario", "floor", "net") if data["kind"] != "group-specific" else ("scenario", "floor", "members")
+    for key in required:
         if key not in data:
             raise ModelError(f"{mf}: field '{key}' is missing")
     return data
@@ -102,7 +119,8 @@ def check_fits(manifest: dict[str, Any], cfg: FloorConfig, where: str) -> None:
     if list(have.get("observation", [])) != want["observation"]:
         problems.append(f"observation layout {have.get('observation')}, the floor gives {want['observation']}")
     if have.get("action_max") != want["action_max"] or have.get("action_min", 0) != 0:
-        problems.append(f"actions {have.get('action_min', 0)}..{have.get('action_max')}, the floor allows 0..{want['action_max']}")
+        problems.append(f"actions {have.get('action_min', 0)}..{have.get('action_max')}, "
+                        f"the floor allows 0..{want['action_max']}")
     if problems:
         raise ModelError(f"model {where} does not fit this floor: the model has " + "; ".join(problems))
 
@@ -139,13 +157,19 @@ def resolve_model(spec: str | Path, scenario_name: str) -> Path:
     return path
 
 
+def check_kind(manifest: dict[str, Any], kind: str, path: str | Path) -> None:
+    """Raise ModelError naming both kinds when the model directory at ``path`` is not a ``kind`` model."""
+    if manifest["kind"] != kind:
+        raise ModelError(f"{path} is a '{manifest['kind']}' model, not {KIND_NAMES.get(kind, kind)}")
+
+
 def load_model(path: str | Path, cfg: FloorConfig | None = None, kind: str | None = None) -> LoadedModel:
     """Load a VDN or CB model directory; with ``cfg``, also check that it fits that floor; with ``kind``,
     that it is that kind of model."""
     path = Path(path)
     manifest = read_manifest(path)
-    if kind is not None and manifest["kind"] != kind:
-        raise ModelError(f"{path} is a '{manifest['kind']}' model, not {KIND_NAMES.get(kind, kind)}")
+    if kind is not None:
+        check_kind(manifest, kind, path)
     if manifest["kind"] == "group-specific":
         raise ModelError(f"{path} holds one model per group; load it with load_group_specific")
     if cfg is not None:
@@ -169,12 +193,12 @@ def load_model(path: str | Path, cfg: FloorConfig | None = None, kind: str | Non
     return LoadedModel(path, manifest, net)
 
 
-def load_group_specific(path: str | Path, cfg: FloorConfig | None = None) -> tuple[dict[str, Any], dict[int, LoadedModel]]:
+def load_group_specific(path: str | Path,
+                        cfg: FloorConfig | None = None) -> tuple[dict[str, Any], dict[int, LoadedModel]]:
     """A directory of one VDN model per group: {group (0-based): model}."""
     path = Path(path)
     manifest = read_manifest(path)
-    if manifest["kind"] != "group-specific":
-        raise ModelError(f"{path} is a '{manifest['kind']}' model, not a set of group-specific models")
+    check_kind(manifest, "group-specific", path)
     members = {}
     for g_str, sub in manifest["members"].items():
         members[int(g_str)] = load_model(path / sub, cfg)

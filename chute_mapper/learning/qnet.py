@@ -2,12 +2,14 @@
 
 Both take a batch of floor observations as (batch, agents, features) and are plain ``nn.Module``s whose
 weights are a state_dict of tensors (saved as safetensors, which cannot execute code when loaded).
+``q_values`` and ``bandit_values`` are the one way numpy code asks them: numpy in, numpy out, no gradient.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -33,7 +35,8 @@ class NetShape:
 
     @staticmethod
     def from_dict(d: dict) -> "NetShape":
-        return NetShape(int(d["n_agents"]), int(d["n_features"]), int(d["n_actions"]), int(d["embed_dim"]), tuple(int(h) for h in d["hidden"]))
+        return NetShape(int(d["n_agents"]), int(d["n_features"]), int(d["n_actions"]), int(d["embed_dim"]),
+                        tuple(int(h) for h in d["hidden"]))
 
 
 def _mlp(sizes: list[int]) -> nn.Sequential:
@@ -92,3 +95,28 @@ class BanditNet(nn.Module):
         ids = self.embed(self.agent_ids).unsqueeze(0).expand(B, -1, -1)
         onehot = nn.functional.one_hot(actions, self.shape.n_actions).to(features.dtype)
         return self.body(torch.cat([ids, features, onehot], dim=-1)).sum(dim=1)
+
+
+@torch.no_grad()
+def q_values(net: SharedQNet, features: np.ndarray, dtype=np.float64) -> np.ndarray:
+    """Q' for numpy features: (N, F) -> (N, A+1), or a batch (B, N, F) -> (B, N, A+1).
+
+    The network runs in float32; the values come back as ``dtype`` (float64 for the integer program,
+    float32 where a TD target is computed in the network's own precision).
+    """
+    x = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
+    single = x.ndim == 2
+    q = net(x[None] if single else x).numpy()
+    return np.asarray(q[0] if single else q, dtype=dtype)
+
+
+@torch.no_grad()
+def bandit_values(net: BanditNet, features: np.ndarray, actions: np.ndarray, dtype=np.float64) -> np.ndarray:
+    """Q_CB for numpy contexts: features (N, F) and joint action (N,) -> one value per group (G,);
+    or a batch (B, N, F), (B, N) -> (B, G)."""
+    x = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
+    a = torch.from_numpy(np.asarray(actions, dtype=np.int64))
+    single = x.ndim == 2
+    p = net(x[None], a[None]) if single else net(x, a)
+    p = p.numpy()
+    return np.asarray(p[0] if single else p, dtype=dtype)

@@ -9,40 +9,51 @@ plus gamma times the MARL policy's value of the next state (``worst_case: return
 
 from __future__ import annotations
 
-import csv
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import torch
 from torch import nn
 from tqdm import tqdm
 
-from sim_node.floor import state_features
-from sim_node.scenario import Scenario
-
-from chute_mapper.mapping.allocation import best_values
-from chute_mapper.learning.qnet import BanditNet, NetShape, SharedQNet
+from chute_mapper.learning.qnet import BanditNet, NetShape, SharedQNet, bandit_values
 from chute_mapper.learning.training.config import TrainConfig
 from chute_mapper.learning.training.controller import VDNController
-from chute_mapper.learning.training.loop import net_shape, reward_scale
+from chute_mapper.learning.training.curves import CurveLog
+from chute_mapper.learning.training.groups import group_targets
+from chute_mapper.learning.training.learner import state_values
+from chute_mapper.learning.training.loop import linear_schedule, net_shape, reward_scale
+from chute_mapper.learning.training.replay import ReplayBuffer
+from sim_node.scenario import Scenario
 
 CB_SEED_TAG = 130363
 EVAL_SEED_TAG = 7817
 CB_CURVE_FIELDS = ("episode", "env_steps", "updates", "wall_s", "epsilon_cb", "loss", "abs_error_pct")
 
 
-class MarlValue:
+class Context(NamedTuple):
+    """One bandit observation: context (s, a), the group g' it ran under, the observed target y."""
+
+    s: np.ndarray  # (N, F) features, or (B, N, F) in a sample
+    a: np.ndarray  # (N,) joint action
+    g: int | np.ndarray  # group (0-based)
+    y: float | np.ndarray  # scaled team reward (+ gamma V(s') for worst_case: return)
+
+
+def context_buffer(capacity: int, shape: NetShape, rng: np.random.Generator) -> ReplayBuffer[Context]:
+    """Q_CB's buffer; it samples with the trainer's own generator (the one that also draws the groups)."""
+    N, F = shape.n_agents, shape.n_features
+    fields = {"s": ((N, F), np.float32), "a": ((N,), np.int64), "g": ((), np.int64), "y": ((), np.float32)}
+    return ReplayBuffer(Context, capacity, fields, rng)
+
+
+def marl_value(net: SharedQNet):
     """V(s') = max over feasible joint actions of the MARL policy's joint Q (the eq. (17) target's tail)."""
-
-    def __init__(self, net: SharedQNet):
-        self.net = net
-
-    @torch.no_grad()
-    def __call__(self, features: np.ndarray, budgets: np.ndarray) -> np.ndarray:
-        q = self.net(torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))).numpy()
-        return best_values(q, np.asarray(budgets), dtype=np.float32)
+    return partial(state_values, net)
 
 
 @dataclass
@@ -68,42 +79,30 @@ def train_cb(
     ccfg = cfg.cb
     rng = np.random.default_rng([seed, 11])
     floor = scenario.floor()
-    fcfg = scenario.config.floor
     G = len(scenario.groups)
     shape = net_shape(scenario, cfg, tuple(cfg.cb.hidden))
     net = BanditNet(shape, G)
     opt = torch.optim.Adam(net.parameters(), lr=ccfg.lr)
-    controller = VDNController(marl_net.eval(), fcfg, cfg.exploration, seed=[seed, 12])
-    value = MarlValue(marl_net) if cfg.worst_case == "return" else None
+    controller = VDNController(marl_net.eval(), scenario.config.floor, cfg.exploration, seed=[seed, 12])
+    value = marl_value(marl_net) if cfg.worst_case == "return" else None
     scale = reward_scale(scenario)
-    cap = ccfg.buffer_size
-    S = np.zeros((cap, shape.n_agents, shape.n_features), np.float32)
-    Aa = np.zeros((cap, shape.n_agents), np.int64)
-    Gg = np.zeros(cap, np.int64)
-    Y = np.zeros(cap, np.float32)
-    size = pos = 0
-    total = ccfg.episodes * fcfg.n_steps
+    buffer = context_buffer(ccfg.buffer_size, shape, rng)
+    total = ccfg.episodes * scenario.config.floor.n_steps
+    action_eps_end = min(cfg.eps_end, ccfg.action_eps_start)
     result = CBResult(net, shape)
-    fh = writer = None
-    if curves_csv is not None:
-        curves_csv.parent.mkdir(parents=True, exist_ok=True)
-        fh = open(curves_csv, "w", newline="")
-        writer = csv.DictWriter(fh, fieldnames=CB_CURVE_FIELDS)
-        writer.writeheader()
     t0 = time.perf_counter()
     updates = 0
-    try:
+    with CurveLog(curves_csv, CB_CURVE_FIELDS) as log:
         for ep in tqdm(range(ccfg.episodes), desc=label, disable=not progress, leave=False, dynamic_ncols=True):
             obs = floor.reset([seed, CB_SEED_TAG, ep], int(rng.integers(G)))
             losses, errors = [], []
             while not floor.done:
                 feats = obs.features()
-                frac = min(1.0, result.env_steps / max(1, total))
-                a_eps = ccfg.action_eps_start - (ccfg.action_eps_start - min(cfg.eps_end, ccfg.action_eps_start)) * frac
+                frac = min(1.0, result.env_steps / max(1, total))  # both schedules run over the whole training
+                a_eps = linear_schedule(ccfg.action_eps_start, action_eps_end, 1.0, frac)
                 a = controller.act(obs, a_eps) if a_eps > 0 else controller.greedy(obs)
-                eps = ccfg.eps_start - (ccfg.eps_start - ccfg.eps_end) * frac
-                with torch.no_grad():
-                    pred = net(torch.from_numpy(feats)[None], torch.from_numpy(a)[None])[0].numpy()
+                eps = linear_schedule(ccfg.eps_start, ccfg.eps_end, 1.0, frac)
+                pred = bandit_values(net, feats, a, dtype=np.float32)
                 g = int(rng.integers(G)) if rng.random() < eps else int(np.argmin(pred))
                 out = floor.step(a, group=g)
                 y = float(out.rewards.sum()) * scale
@@ -111,22 +110,12 @@ def train_cb(
                 if value is not None and not floor.done:
                     y += cfg.gamma * float(value(obs.features()[None], np.array([obs.budget]))[0])
                 errors.append(abs(pred[g] - y))
-                S[pos], Aa[pos], Gg[pos], Y[pos] = feats, a, g, y
-                pos = (pos + 1) % cap
-                size = min(size + 1, cap)
+                buffer.add(Context(feats, a, g, y))
                 result.env_steps += 1
-                if size >= ccfg.batch_size and result.env_steps % ccfg.train_every == 0:
-                    idx = rng.integers(0, size, ccfg.batch_size)
-                    p = net(torch.from_numpy(S[idx]), torch.from_numpy(Aa[idx]))
-                    p = p.gather(1, torch.from_numpy(Gg[idx])[:, None]).squeeze(1)
-                    loss = nn.functional.mse_loss(p, torch.from_numpy(Y[idx]))
-                    opt.zero_grad()
-                    loss.backward()
-                    nn.utils.clip_grad_norm_(net.parameters(), cfg.grad_clip)
-                    opt.step()
+                if len(buffer) >= ccfg.batch_size and result.env_steps % ccfg.train_every == 0:
+                    losses.append(fit_step(net, opt, buffer.sample(ccfg.batch_size), cfg.grad_clip))
                     updates += 1
-                    losses.append(float(loss.item()))
-            row = {
+            log.write({
                 "episode": ep + 1,
                 "env_steps": result.env_steps,
                 "updates": updates,
@@ -134,17 +123,23 @@ def train_cb(
                 "epsilon_cb": round(eps, 4),
                 "loss": round(float(np.mean(losses)), 8) if losses else "",
                 "abs_error_pct": round(100 * float(np.mean(errors)), 5),  # of an average step's packages
-            }
-            result.curves.append(row)
-            if writer is not None:
-                writer.writerow(row)
-                fh.flush()
-    finally:
-        if fh is not None:
-            fh.close()
+            })
+    result.curves = log.rows
     result.wall_s = time.perf_counter() - t0
     net.eval()
     return result
+
+
+def fit_step(net: BanditNet, opt: torch.optim.Optimizer, batch: Context, grad_clip: float) -> float:
+    """One regression step of eq. (16): only the output of the group each context ran under is fitted."""
+    p = net(torch.from_numpy(batch.s), torch.from_numpy(batch.a))
+    p = p.gather(1, torch.from_numpy(batch.g)[:, None]).squeeze(1)
+    loss = nn.functional.mse_loss(p, torch.from_numpy(batch.y))
+    opt.zero_grad()
+    loss.backward()
+    nn.utils.clip_grad_norm_(net.parameters(), grad_clip)
+    opt.step()
+    return float(loss.item())
 
 
 @dataclass
@@ -173,21 +168,16 @@ def evaluate_cb(scenario: Scenario, cfg: TrainConfig, cb: BanditNet, policy_net:
     fcfg = scenario.config.floor
     G = len(scenario.groups)
     controller = VDNController(policy_net.eval(), fcfg)
-    value = MarlValue(policy_net if value_net is None else value_net) if cfg.worst_case == "return" else None
+    value = marl_value(policy_net if value_net is None else value_net) if cfg.worst_case == "return" else None
     scale = reward_scale(scenario)
     rng = np.random.default_rng([seed, EVAL_SEED_TAG])
     rows = []
     for d in range(days):
         obs = floor.reset([seed, EVAL_SEED_TAG, d], int(rng.integers(G)))
         while not floor.done:
-            feats = obs.features()
             a = controller.greedy(obs)
-            pred = cb(torch.from_numpy(feats)[None], torch.from_numpy(a)[None])[0].double().numpy()
-            batched = floor.step_all_groups(a)
-            true = batched.outcome.rewards.sum(axis=1) * scale
-            if value is not None and batched.state.step < fcfg.n_steps:
-                feats2 = state_features(floor.dyn, batched.state)
-                true = true + cfg.gamma * value(feats2, fcfg.n_chutes - batched.state.chutes.sum(axis=1))
+            pred = bandit_values(cb, obs.features(), a)
+            true = group_targets(floor, floor.step_all_groups(a), scale, cfg.gamma, value)
             hour = int(obs.step * fcfg.step_minutes // 60)
             rows.append((hour, np.abs(pred - true), true, int(np.argmin(pred)), int(np.argmin(true))))
             floor.step(a)

@@ -58,7 +58,8 @@ class TrainConfig:
     worst_case: Literal["reward", "return"] = "reward"  # what DRMARL minimises over groups (eq. 13 / eq. 17)
     torch_threads: int = 1
     eval_every: int = 0  # episodes between validation runs (0: never)
-    select: Literal["auto", "final", "mean", "worst"] = "auto"  # checkpoint to return; auto: mean (MARL), worst (DRMARL)
+    # the checkpoint to return; auto: mean (MARL), worst (DRMARL)
+    select: Literal["auto", "final", "mean", "worst"] = "auto"
     cb: CBConfig = field(default_factory=CBConfig)
 
     def __post_init__(self) -> None:

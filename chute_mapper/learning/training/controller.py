@@ -3,18 +3,17 @@
 from __future__ import annotations
 
 import numpy as np
-import torch
 
+from chute_mapper.learning.qnet import SharedQNet, q_values
+from chute_mapper.mapping.allocation import allocate
+from chute_mapper.mapping.baselines import RandomPolicy
 from sim_node.config import FloorConfig
 from sim_node.floor import FloorObservation
 
-from chute_mapper.mapping.allocation import allocate
-from chute_mapper.mapping.baselines import RandomPolicy
-from chute_mapper.learning.qnet import SharedQNet
-
 
 class VDNController:
-    def __init__(self, net: SharedQNet, cfg: FloorConfig, exploration: str = "uniform_joint", seed=0, solver: str = "dp"):
+    def __init__(self, net: SharedQNet, cfg: FloorConfig, exploration: str = "uniform_joint", seed=0,
+                 solver: str = "dp"):
         self.net = net
         self.cfg = cfg
         self.exploration = exploration
@@ -22,13 +21,9 @@ class VDNController:
         self.rng = np.random.default_rng(seed)
         self._uniform = RandomPolicy(cfg, seed=self.rng.integers(2**31))
 
-    @torch.no_grad()
     def q_values(self, features: np.ndarray) -> np.ndarray:
         """(N, F) or (B, N, F) features -> Q' values (N, A+1) or (B, N, A+1) as float64."""
-        x = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
-        single = x.ndim == 2
-        q = self.net(x[None] if single else x).double().numpy()
-        return q[0] if single else q
+        return q_values(self.net, features)
 
     def greedy(self, obs: FloorObservation) -> np.ndarray:
         return allocate(self.q_values(obs.features()), obs.budget, self.solver)

@@ -19,11 +19,22 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
-import torch
 
-from sim_node.floor import Floor, StepOutcome, state_features
+from chute_mapper.learning.qnet import BanditNet, bandit_values
+from sim_node.floor import BatchedStep, Floor, StepOutcome, state_features
 
-from chute_mapper.learning.qnet import BanditNet
+
+def group_targets(floor: Floor, batched: BatchedStep, reward_scale: float, gamma: float,
+                  value_fn: Callable | None = None) -> np.ndarray:
+    """The worst-case objective of each group for one batched step: its scaled team reward (eq. 13), plus,
+    with ``value_fn(features, budgets)`` and while the day goes on, gamma times the value of the group's
+    next state (eq. 17). (G,): exhaustive DRMARL takes its argmin, Q_CB's evaluation compares it."""
+    score = batched.outcome.rewards.sum(axis=1) * reward_scale
+    if value_fn is not None and batched.state.step < floor.cfg.n_steps:
+        feats = state_features(floor.dyn, batched.state)
+        budgets = floor.cfg.n_chutes - batched.state.chutes.sum(axis=1)
+        score = score + gamma * value_fn(feats, budgets)
+    return score
 
 
 @dataclass(frozen=True)
@@ -76,11 +87,8 @@ class BanditGroups(GroupSelector):
     def __init__(self, cb: BanditNet):
         self.cb = cb
 
-    @torch.no_grad()
     def predict(self, features: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        x = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))[None]
-        a = torch.from_numpy(np.asarray(actions, dtype=np.int64))[None]
-        return self.cb(x, a)[0].double().numpy()
+        return bandit_values(self.cb, features, actions)
 
     def step(self, floor, features, actions):
         g = int(np.argmin(self.predict(features, actions)))
@@ -91,26 +99,24 @@ class ExhaustiveGroups(GroupSelector):
     name = "exhaustive"
 
     def __init__(self, worst_case: str, gamma: float, reward_scale: float, value_fn: Callable | None):
-        """``value_fn(features, budgets)``: max feasible joint Q of next states; the trainer binds its target net."""
+        """``value_fn(features, budgets)``: max feasible joint Q of next states; the trainer binds its target
+        net."""
         self.worst_case = worst_case
         self.gamma = gamma
         self.reward_scale = reward_scale
         self.value_fn = value_fn
 
     def scores(self, floor: Floor, actions: np.ndarray):
+        if self.worst_case == "return" and self.value_fn is None:
+            raise RuntimeError("exhaustive selection of the worst return needs a value function")
         batched = floor.step_all_groups(actions)
-        score = batched.outcome.rewards.sum(axis=1) * self.reward_scale
-        if self.worst_case == "return" and batched.state.step < floor.cfg.n_steps:
-            if self.value_fn is None:
-                raise RuntimeError("exhaustive selection of the worst return needs a value function")
-            feats = state_features(floor.dyn, batched.state)
-            budgets = floor.cfg.n_chutes - batched.state.chutes.sum(axis=1)
-            score = score + self.gamma * self.value_fn(feats, budgets)
-        return batched, score
+        value_fn = self.value_fn if self.worst_case == "return" else None
+        return batched, group_targets(floor, batched, self.reward_scale, self.gamma, value_fn)
 
     def step(self, floor, features, actions):
         batched, score = self.scores(floor, actions)
         g = int(np.argmin(score))
         floor.commit(batched, g)
         out = batched.outcome
-        return StepResult(StepOutcome(*(np.asarray(x)[g] for x in (out.arrivals, out.inducted, out.sorted, out.recirculated, out.released, out.rewards))), g, len(batched.groups))
+        fields = (out.arrivals, out.inducted, out.sorted, out.recirculated, out.released, out.rewards)
+        return StepResult(StepOutcome(*(np.asarray(x)[g] for x in fields)), g, len(batched.groups))

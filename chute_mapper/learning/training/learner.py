@@ -17,9 +17,15 @@ import numpy as np
 import torch
 from torch import nn
 
-from chute_mapper.mapping.allocation import allocate_batch, best_values
-from chute_mapper.learning.qnet import SharedQNet, joint_q
+from chute_mapper.learning.qnet import SharedQNet, joint_q, q_values
 from chute_mapper.learning.training.config import TrainConfig
+from chute_mapper.learning.training.replay import Batch
+from chute_mapper.mapping.allocation import allocate_batch, best_values
+
+
+def state_values(net: SharedQNet, features: np.ndarray, budgets: np.ndarray) -> np.ndarray:
+    """V(s) = max over feasible joint actions of ``net``'s joint Q, for each state of a batch: (K,) float32."""
+    return best_values(q_values(net, features, dtype=np.float32), np.asarray(budgets), dtype=np.float32)
 
 
 class VDNLearner:
@@ -32,38 +38,37 @@ class VDNLearner:
         self.updates = 0
         self.loss_fn = nn.MSELoss() if cfg.loss == "mse" else nn.SmoothL1Loss()
 
-    @torch.no_grad()
     def target_values(self, features: np.ndarray, budgets: np.ndarray) -> np.ndarray:
         """max over feasible joint actions of the target network's joint Q, for each state: (K,)."""
-        q = self.target(torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))).numpy()
-        return best_values(q, budgets, dtype=np.float32)
+        return state_values(self.target, features, budgets)
 
-    def update(self, batch: dict[str, np.ndarray]) -> float:
-        s = torch.from_numpy(batch["s"])
-        a = torch.from_numpy(batch["a"])
-        r = torch.from_numpy(batch["r"])  # (B, N)
-        done = torch.from_numpy(batch["done"])
+    def update(self, batch: Batch) -> float:
+        s = torch.from_numpy(batch.s)
+        a = torch.from_numpy(batch.a)
+        r = torch.from_numpy(batch.r)  # (B, N)
+        done = torch.from_numpy(batch.done)
         if self.cfg.td == "joint":
-            s2 = torch.from_numpy(batch["s2"])
+            s2 = torch.from_numpy(batch.s2)
             if self.cfg.double_q:
                 with torch.no_grad():
                     # double DQN: the online network picks the feasible joint action, the target scores it
-                    best, _ = allocate_batch(self.net(s2).numpy(), batch["budget2"], dtype=np.float32)
+                    best, _ = allocate_batch(self.net(s2).numpy(), batch.budget2, dtype=np.float32)
                     nxt = joint_q(self.target(s2), torch.from_numpy(best))
             else:
-                nxt = torch.from_numpy(self.target_values(batch["s2"], batch["budget2"]).astype(np.float32))
+                nxt = torch.from_numpy(self.target_values(batch.s2, batch.budget2).astype(np.float32))
             y = r.sum(dim=1) + self.cfg.gamma * (1.0 - done) * nxt
             pred = joint_q(self.net(s), a)
         else:
             with torch.no_grad():
-                qn = self.target(torch.from_numpy(batch["s2"]))
-                best, _, price = allocate_batch(qn.numpy(), batch["budget2"], want_actions=True, dtype=np.float32, marginal=True)
+                qn = self.target(torch.from_numpy(batch.s2))
+                best, _, price = allocate_batch(qn.numpy(), batch.budget2, want_actions=True, dtype=np.float32,
+                                                marginal=True)
                 nxt = qn.gather(-1, torch.from_numpy(best).unsqueeze(-1)).squeeze(-1)
             y = r + self.cfg.gamma * (1.0 - done)[:, None] * nxt
             if self.cfg.td == "priced":
                 # a chute taken now and still held at s' is one chute fewer in s''s budget: charge its
                 # shadow price there, V(s', M'+1) - V(s', M'), to the agent that took it
-                charge = torch.from_numpy(price.astype(np.float32))[:, None] * torch.from_numpy(batch["kept"]).float()
+                charge = torch.from_numpy(price.astype(np.float32))[:, None] * torch.from_numpy(batch.kept).float()
                 y = y - self.cfg.gamma * (1.0 - done)[:, None] * charge
             pred = self.net(s).gather(-1, a.unsqueeze(-1)).squeeze(-1)
         loss = self.loss_fn(pred, y)

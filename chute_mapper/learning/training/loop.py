@@ -6,26 +6,27 @@ decides which induction group each step runs under.
 
 from __future__ import annotations
 
-import csv
+import copy
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
-from sim_node.floor import FEATURE_NAMES
-from sim_node.scenario import Scenario
-
-from chute_mapper.mapping.evaluation import evaluate, summarise
 from chute_mapper.learning.learned_policy import VDNPolicy
 from chute_mapper.learning.qnet import NetShape, SharedQNet
 from chute_mapper.learning.training.config import TrainConfig
 from chute_mapper.learning.training.controller import VDNController
+from chute_mapper.learning.training.curves import CurveLog
 from chute_mapper.learning.training.groups import ExhaustiveGroups, GroupSelector
 from chute_mapper.learning.training.learner import VDNLearner
-from chute_mapper.learning.training.replay import ReplayBuffer
+from chute_mapper.learning.training.replay import Transition, transition_buffer
+from chute_mapper.mapping.evaluation import evaluate, summarise
+from sim_node.floor import FEATURE_NAMES, DayMetrics, Floor
+from sim_node.scenario import Scenario
 
 TRAIN_SEED_TAG = 104729  # training days are [seed, TAG, episode]: never the same as a test day [seed, day]
 VALIDATION_SEED = 900001  # validation days for checkpoint selection: [VALIDATION_SEED, day]; tests use small seeds
@@ -42,6 +43,14 @@ def reward_scale(scenario: Scenario) -> float:
     ind, floor = scenario.config.induction, scenario.config.floor
     per_step = ind.volume if ind.volume_mode == "per_step" else ind.volume / floor.n_steps
     return 1.0 / per_step
+
+
+def linear_schedule(start: float, end: float, duration: float, t: float) -> float:
+    """From ``start`` at t = 0 to ``end`` at t = ``duration``, then ``end`` (CleanRL's ``linear_schedule``).
+
+    ``t`` and ``duration`` are in one unit: environment steps, or (duration 1) a share of the run.
+    """
+    return max(end, start - (start - end) * t / duration)
 
 
 def net_shape(scenario: Scenario, cfg: TrainConfig, hidden: tuple[int, ...] | None = None) -> NetShape:
@@ -72,7 +81,7 @@ def train_vdn(
     curves_csv: Path | None = None,
     label: str = "train",
     progress: bool = True,
-    seed_transitions: list[tuple] | None = None,
+    seed_transitions: Sequence[Transition] | None = None,
 ) -> TrainResult:
     """Train the shared Q' under ``selector``'s groups.
 
@@ -82,9 +91,6 @@ def train_vdn(
     (each method selects on its own objective: MARL on the mean over its training groups, DRMARL on the
     worst group of the ambiguity set); ``final`` keeps the last one.
     """
-    import copy
-
-    eval_every = cfg.eval_every if eval_groups else 0
     torch.manual_seed(seed)
     torch.set_num_threads(cfg.torch_threads)
     rng = np.random.default_rng([seed, 1])
@@ -96,38 +102,30 @@ def train_vdn(
     learner = VDNLearner(net, cfg)
     if isinstance(selector, ExhaustiveGroups) and selector.value_fn is None and selector.worst_case == "return":
         selector.value_fn = learner.target_values
-    buffer = ReplayBuffer(cfg.buffer_size, shape.n_agents, shape.n_features, seed=[seed, 3])
-    scale = reward_scale(scenario)
+    buffer = transition_buffer(cfg.buffer_size, shape.n_agents, shape.n_features, seed=[seed, 3])
     for tr in seed_transitions or ():
-        buffer.add(*tr)  # recorded days (offline training from bags) fill the buffer before any episode
-    total_steps = cfg.episodes * fcfg.n_steps
-    decay_steps = max(1, int(cfg.eps_fraction * total_steps))
+        buffer.add(tr)  # recorded days (offline training from bags) fill the buffer before any episode
+    scale = reward_scale(scenario)
+    decay_steps = max(1, int(cfg.eps_fraction * (cfg.episodes * fcfg.n_steps)))
+    checkpoints = Checkpoints(scenario, cfg, floor, eval_groups)
     result = TrainResult(net, shape)
-    best_score, best_state, best_episode = np.inf, None, None
-    writer = None
-    fh = None
-    if curves_csv is not None:
-        curves_csv.parent.mkdir(parents=True, exist_ok=True)
-        fh = open(curves_csv, "w", newline="")
-        writer = csv.DictWriter(fh, fieldnames=CURVE_FIELDS)
-        writer.writeheader()
     t0 = time.perf_counter()
     bar = tqdm(range(cfg.episodes), desc=label, disable=not progress, leave=False, dynamic_ncols=True)
-    try:
+    with CurveLog(curves_csv, CURVE_FIELDS) as log:
         for ep in bar:
             group = selector.episode_group(rng, len(scenario.groups))
             obs = floor.reset([seed, TRAIN_SEED_TAG, ep], group)
             feats = obs.features()
             ep_return, losses = 0.0, []
             while not floor.done:
-                eps = max(cfg.eps_end, cfg.eps_start - (cfg.eps_start - cfg.eps_end) * result.env_steps / decay_steps)
+                eps = linear_schedule(cfg.eps_start, cfg.eps_end, decay_steps, result.env_steps)
                 a = controller.act(obs, eps)
                 step = selector.step(floor, feats, a)
                 r = step.outcome.rewards * scale
                 obs2 = floor.observe()
                 feats2 = obs2.features()
                 kept = np.where(step.outcome.released, 0, a)
-                buffer.add(feats, a, r, feats2, obs2.budget, floor.done, step.group, kept)
+                buffer.add(Transition(feats, a, r, feats2, obs2.budget, floor.done, step.group, kept))
                 ep_return += float(r.sum())
                 result.env_steps += 1
                 result.simulated_steps += step.simulated_steps
@@ -135,45 +133,73 @@ def train_vdn(
                     losses.append(learner.update(buffer.sample(cfg.batch_size)))
                 obs, feats = obs2, feats2
             m = floor.metrics()
-            row = {
-                "episode": ep + 1,
-                "env_steps": result.env_steps,
-                "simulated_steps": result.simulated_steps,
-                "updates": learner.updates,
-                "wall_s": round(time.perf_counter() - t0, 3),
-                "epsilon": round(eps, 4),
-                "group": group + 1,
-                "train_return": round(ep_return, 5),
-                "train_recirculation_rate": round(m.recirculation_rate, 6),
-                "train_throughput": m.throughput,
-                "loss": round(float(np.mean(losses)), 6) if losses else "",
-                "eval_mean_recirculation_rate": "",
-                "eval_worst_recirculation_rate": "",
-            }
-            if eval_groups and eval_every and ((ep + 1) % eval_every == 0 or ep + 1 == cfg.episodes):
-                eval_t = time.perf_counter()
-                res = evaluate(floor, VDNPolicy(net, fcfg), eval_groups, 1, [VALIDATION_SEED], scenario.groups.labels)
-                s = summarise(res)
-                row["eval_mean_recirculation_rate"] = round(s["mean"], 6)
-                row["eval_worst_recirculation_rate"] = round(s["worst"], 6)
-                score = s["worst"] if cfg.select == "worst" else s["mean"]
-                if cfg.select in ("mean", "worst") and score < best_score:
-                    best_score, best_state, best_episode = score, copy.deepcopy(net.state_dict()), ep + 1
-                net.train()
-                t0 += time.perf_counter() - eval_t  # evaluation is not training time
+            row = curve_row(ep, result, learner.updates, time.perf_counter() - t0, eps, group, ep_return, m, losses)
+            if checkpoints.due(ep):
+                t0 += checkpoints.evaluate(net, ep, row)  # evaluation is not training time
                 row["wall_s"] = round(time.perf_counter() - t0, 3)
-            result.curves.append(row)
-            if writer is not None:
-                writer.writerow(row)
-                fh.flush()
+            log.write(row)
             bar.set_postfix(ret=f"{ep_return:.2f}", recirc=f"{100 * m.recirculation_rate:.1f}%")
-    finally:
-        if fh is not None:
-            fh.close()
+    result.curves = log.rows
     result.wall_s = time.perf_counter() - t0
     result.updates = learner.updates
-    if best_state is not None:
-        net.load_state_dict(best_state)
-    result.selected_episode = best_episode if best_state is not None else cfg.episodes
+    result.selected_episode = checkpoints.restore_best(net)
     net.eval()
     return result
+
+
+def curve_row(ep: int, result: TrainResult, updates: int, wall_s: float, eps: float, group: int, ep_return: float,
+              m: DayMetrics, losses: list[float]) -> dict:
+    """One episode's row of ``curves.csv`` (the validation columns are filled at checkpoints)."""
+    return {
+        "episode": ep + 1,
+        "env_steps": result.env_steps,
+        "simulated_steps": result.simulated_steps,
+        "updates": updates,
+        "wall_s": round(wall_s, 3),
+        "epsilon": round(eps, 4),
+        "group": group + 1,
+        "train_return": round(ep_return, 5),
+        "train_recirculation_rate": round(m.recirculation_rate, 6),
+        "train_throughput": m.throughput,
+        "loss": round(float(np.mean(losses)), 6) if losses else "",
+        "eval_mean_recirculation_rate": "",
+        "eval_worst_recirculation_rate": "",
+    }
+
+
+class Checkpoints:
+    """Checkpoint selection on validation days: runs the greedy policy every ``cfg.eval_every`` episodes (and
+    after the last) and keeps the state with the best score under ``cfg.select``."""
+
+    def __init__(self, scenario: Scenario, cfg: TrainConfig, floor: Floor, eval_groups: list[int] | None):
+        self.scenario = scenario
+        self.cfg = cfg
+        self.floor = floor
+        self.eval_groups = eval_groups
+        self.every = cfg.eval_every if eval_groups else 0
+        self.best_score, self.best_state, self.best_episode = np.inf, None, None
+
+    def due(self, ep: int) -> bool:
+        return bool(self.eval_groups and self.every and ((ep + 1) % self.every == 0 or ep + 1 == self.cfg.episodes))
+
+    def evaluate(self, net: SharedQNet, ep: int, row: dict) -> float:
+        """Fill ``row``'s validation columns, keep ``net``'s state if it is the best so far; the seconds taken."""
+        eval_t = time.perf_counter()
+        sc = self.scenario
+        res = evaluate(self.floor, VDNPolicy(net, sc.config.floor), self.eval_groups, 1, [VALIDATION_SEED],
+                       sc.groups.labels)
+        s = summarise(res)
+        row["eval_mean_recirculation_rate"] = round(s["mean"], 6)
+        row["eval_worst_recirculation_rate"] = round(s["worst"], 6)
+        score = s["worst"] if self.cfg.select == "worst" else s["mean"]
+        if self.cfg.select in ("mean", "worst") and score < self.best_score:
+            self.best_score, self.best_state, self.best_episode = score, copy.deepcopy(net.state_dict()), ep + 1
+        net.train()
+        return time.perf_counter() - eval_t
+
+    def restore_best(self, net: SharedQNet) -> int:
+        """Load the best checkpoint into ``net`` (if one was kept); the episode of the state ``net`` now has."""
+        if self.best_state is None:
+            return self.cfg.episodes
+        net.load_state_dict(self.best_state)
+        return self.best_episode

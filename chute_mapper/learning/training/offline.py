@@ -16,14 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
+from chute_mapper.bag.bagfile import BagError
+from chute_mapper.bag.recorded import RecordedDay, find_bags, read_days
+from chute_mapper.learning.training.replay import Transition
 from sim_node.config import ConfigError, load_yaml
-from sim_node.floor import FloorConfig
+from sim_node.floor import FloorConfig, agent_rewards
 from sim_node.history import WEEKS_PER_YEAR, week_blocks
 from sim_node.induction import GroupSet, saa
 from sim_node.scenario import Scenario
-
-from chute_mapper.bag.bagfile import BagError
-from chute_mapper.bag.recorded import RecordedDay, find_bags, read_days
 from sim_node.topics import observation_from_table
 
 
@@ -63,7 +63,8 @@ def load_grouping(path: str | Path) -> dict[dt.date, str]:
     return out
 
 
-def load_recorded(path: str | Path, grouping: str | Path | None = None, strict: bool = False, log=None) -> RecordedData:
+def load_recorded(path: str | Path, grouping: str | Path | None = None, strict: bool = False,
+                  log=None) -> RecordedData:
     log = log or (lambda msg: print(msg, file=sys.stderr))
     days: list[RecordedDay] = []
     skipped, used = [], []
@@ -77,7 +78,8 @@ def load_recorded(path: str | Path, grouping: str | Path | None = None, strict: 
             log(f"skipping a bag that cannot be used: {exc}")
             continue
         if days and got[0].scenario.digest() != days[0].scenario.digest():
-            msg = f"{bag}: recorded on scenario '{got[0].scenario.name}' ({got[0].scenario.digest()}), other bags on '{days[0].scenario.name}' ({days[0].scenario.digest()})"
+            msg = (f"{bag}: recorded on scenario '{got[0].scenario.name}' ({got[0].scenario.digest()}), "
+                   f"other bags on '{days[0].scenario.name}' ({days[0].scenario.digest()})")
             if strict:
                 raise BagError(msg)
             skipped.append(msg)
@@ -107,8 +109,9 @@ def load_recorded(path: str | Path, grouping: str | Path | None = None, strict: 
     return RecordedData(scenario, days, [labels.index(lab) for lab in labels_of], used, skipped)
 
 
-def transitions(data: RecordedData, reward_scale: float) -> list[tuple]:
-    """(s, a, r_i, s', budget', done, group, kept) for every recorded step whose state was recorded."""
+def transitions(data: RecordedData, reward_scale: float) -> list[Transition]:
+    """A ``Transition`` (s, a, r_i, s', budget', done, group, kept) for every recorded step whose state was
+    recorded; r_i is the floor's reward of what was recorded, scaled as in training."""
     cfg: FloorConfig = data.scenario.config.floor
     out = []
     for d, g in zip(data.days, data.day_groups):
@@ -118,9 +121,9 @@ def transitions(data: RecordedData, reward_scale: float) -> list[tuple]:
         feats = [observation_from_table(d.states[t], cfg) for t in range(T)]
         for t in range(T):
             a = d.applied[t]
-            r = -(d.recirculated[t] + cfg.chute_cost * a) * reward_scale
+            r = agent_rewards(d.recirculated[t], a, cfg.chute_cost) * reward_scale
             done = t == T - 1
             nxt = feats[t] if done else feats[t + 1]
             kept = np.where(d.released[t], 0, a)
-            out.append((feats[t].features(), a, r, nxt.features(), nxt.budget, done, g, kept))
+            out.append(Transition(feats[t].features(), a, r, nxt.features(), nxt.budget, done, g, kept))
     return out

@@ -1,40 +1,81 @@
-"""Replay buffer of floor transitions (numpy ring buffer)."""
+"""Replay buffers: one numpy ring buffer of typed records, for the Q' trainers' transitions and Q_CB's contexts.
+
+A buffer holds one array per field of a ``NamedTuple`` type; ``add`` takes one record (one value per field),
+``sample`` draws ``batch`` indices uniformly with replacement from its generator and returns the same type
+with a leading batch axis on every field.
+"""
 
 from __future__ import annotations
+
+from typing import Generic, NamedTuple, TypeVar
 
 import numpy as np
 
 
-class ReplayBuffer:
-    def __init__(self, capacity: int, n_agents: int, n_features: int, seed=0):
+class Transition(NamedTuple):
+    """One floor step as the Q' trainers learn from it (played, or recorded in a bag)."""
+
+    s: np.ndarray  # (N, F) features before the step
+    a: np.ndarray  # (N,) new chutes
+    r: np.ndarray  # (N,) the agents' rewards r_i (Section 3.1), already scaled
+    s2: np.ndarray  # (N, F) features after the step
+    budget2: int  # chutes free after the step
+    done: bool  # the step ended the day
+    group: int  # the induction group it ran under (0-based)
+    kept: np.ndarray  # (N,) a_i where i's chutes were not released (still held at s')
+
+
+class Batch(NamedTuple):
+    """Transitions drawn from the buffer: the fields of ``Transition`` with a leading batch axis."""
+
+    s: np.ndarray  # (B, N, F) float32
+    a: np.ndarray  # (B, N) int64
+    r: np.ndarray  # (B, N) float32
+    s2: np.ndarray  # (B, N, F) float32
+    budget2: np.ndarray  # (B,) int64
+    done: np.ndarray  # (B,) float32: 1.0 where the day ended
+    group: np.ndarray  # (B,) int64
+    kept: np.ndarray  # (B, N) int64
+
+
+R = TypeVar("R", bound=tuple)
+
+
+class ReplayBuffer(Generic[R]):
+    """A ring buffer of records of type ``record``: ``fields`` gives each field's (shape, dtype) per record."""
+
+    def __init__(self, record: type[R], capacity: int, fields: dict[str, tuple[tuple[int, ...], type]],
+                 rng: np.random.Generator):
+        if tuple(fields) != record._fields:
+            raise ValueError(f"buffer fields {tuple(fields)} are not those of {record.__name__} {record._fields}")
+        self.record = record
         self.capacity = capacity
-        self.s = np.zeros((capacity, n_agents, n_features), dtype=np.float32)
-        self.a = np.zeros((capacity, n_agents), dtype=np.int64)
-        self.r = np.zeros((capacity, n_agents), dtype=np.float32)  # per-agent rewards r_i (Section 3.1)
-        self.s2 = np.zeros((capacity, n_agents, n_features), dtype=np.float32)
-        self.budget2 = np.zeros(capacity, dtype=np.int64)
-        self.kept = np.zeros((capacity, n_agents), dtype=np.int64)  # new chutes still held at s' (not released)
-        self.done = np.zeros(capacity, dtype=np.float32)
-        self.group = np.zeros(capacity, dtype=np.int64)
+        self.arrays = [np.zeros((capacity, *shape), dtype=dtype) for shape, dtype in fields.values()]
         self.size = 0
         self.pos = 0
-        self.rng = np.random.default_rng(seed)
+        self.rng = rng
 
     def __len__(self) -> int:
         return self.size
 
-    def add(self, s, a, r, s2, budget2, done, group, kept=None) -> None:
-        """``r``: the agents' rewards (N,), already scaled; ``kept``: a_i if i's chutes were not released."""
+    def add(self, item: tuple) -> None:
+        """One record, its values in the record type's field order (each is cast to its field's dtype)."""
         i = self.pos
-        self.s[i], self.a[i], self.r[i], self.s2[i] = s, a, r, s2
-        self.kept[i] = a if kept is None else kept
-        self.budget2[i], self.done[i], self.group[i] = budget2, float(done), group
+        for arr, value in zip(self.arrays, item, strict=True):
+            arr[i] = value
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
-    def sample(self, batch: int) -> dict[str, np.ndarray]:
+    def sample(self, batch: int) -> R:
         idx = self.rng.integers(0, self.size, batch)
-        return {
-            "s": self.s[idx], "a": self.a[idx], "r": self.r[idx], "s2": self.s2[idx],
-            "budget2": self.budget2[idx], "done": self.done[idx], "group": self.group[idx], "kept": self.kept[idx],
-        }
+        return self.record(*(arr[idx] for arr in self.arrays))
+
+
+def transition_buffer(capacity: int, n_agents: int, n_features: int, seed=0) -> ReplayBuffer[Batch]:
+    """The Q' trainers' buffer: ``add`` takes a ``Transition``, ``sample`` gives a ``Batch``."""
+    N, F = n_agents, n_features
+    fields = {
+        "s": ((N, F), np.float32), "a": ((N,), np.int64), "r": ((N,), np.float32), "s2": ((N, F), np.float32),
+        "budget2": ((), np.int64), "done": ((), np.float32), "group": ((), np.int64), "kept": ((N,), np.int64),
+    }
+    return ReplayBuffer(Batch, capacity, fields, np.random.default_rng(seed))

@@ -1,5 +1,8 @@
 """The four algorithms, each writing a model directory (weights + manifest + curves).
 
+A ``TrainJob`` says what to train (algorithm, scenario, config, seed, output); ``TRAINERS`` maps each
+algorithm's name to its trainer and ``run_job`` runs one (as pymarl's registries do).
+
 * ``marl``: VDN DQN on one group, a set of groups, or a year (the paper's baseline: Year 4).
 * ``group-marl``: one MARL policy per group, trained on that group alone (the lower bound).
 * ``cb``: Algorithm 1, the bandit predictor, explored with a trained MARL policy.
@@ -13,23 +16,35 @@ cb`` without ``cb_model`` trains MARL then Q_CB.
 
 from __future__ import annotations
 
-import json
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
+from chute_mapper.learning.learned_policy import VDNPolicy
+from chute_mapper.learning.model_io import (
+    ModelError,
+    code_version,
+    floor_signature,
+    load_model,
+    save_manifest,
+    save_model,
+)
+from chute_mapper.learning.training.cb import evaluate_cb, train_cb
+from chute_mapper.learning.training.config import TrainConfig
+from chute_mapper.learning.training.groups import (
+    BanditGroups,
+    EpisodeGroups,
+    ExhaustiveGroups,
+    GroupSelector,
+    RandomGroups,
+)
+from chute_mapper.learning.training.loop import reward_scale, train_vdn
+from chute_mapper.learning.training.replay import Transition
+from chute_mapper.mapping.evaluation import evaluate, summarise
 from sim_node.config import ConfigError
 from sim_node.scenario import Scenario
 
-from chute_mapper.mapping.evaluation import evaluate, summarise
-from chute_mapper.learning.learned_policy import VDNPolicy
-from chute_mapper.learning.model_io import ModelError, code_version, floor_signature, load_model, save_model
-from chute_mapper.learning.training.cb import evaluate_cb, train_cb
-from chute_mapper.learning.training.config import TrainConfig
-from chute_mapper.learning.training.groups import BanditGroups, EpisodeGroups, ExhaustiveGroups, RandomGroups
-from chute_mapper.learning.training.loop import reward_scale, train_vdn
-
-ALGOS = ("marl", "group-marl", "cb", "drmarl")
 SELECTIONS = ("cb", "random", "exhaustive")
 TEST_SEED = 0  # evaluation summaries in manifests: test days [0, day]
 
@@ -55,13 +70,46 @@ def parse_groups(spec: str | None, scenario: Scenario) -> list[int]:
     return [x - 1 for x in nums]
 
 
+@dataclass(frozen=True)
+class TrainJob:
+    """One training request: what ``chute-mapper train`` and the report generators ask for."""
+
+    algo: str  # one of ALGOS
+    scenario: Scenario
+    cfg: TrainConfig
+    seed: int
+    out: Path  # the model directory to write
+    groups: Sequence[int] | None = None  # 0-based training groups (marl, group-marl); None: all
+    group_selection: str | None = None  # drmarl: one of SELECTIONS
+    marl_model: Path | None = None  # cb: the exploration policy (trained first when None)
+    cb_model: Path | None = None  # drmarl with cb: Q_CB (trained first when None)
+    command: str = ""  # recorded in the manifest
+    summary_days: int = 2  # test days per group for the manifest's evaluation (0: none)
+    progress: bool = True
+    seed_transitions: Sequence[Transition] | None = None  # recorded days: fill the Q' trainers' buffer first
+    extra_manifest: dict | None = None  # Q' trainers: merged into the manifest's "training" section
+
+    @property
+    def all_groups(self) -> list[int]:
+        return list(range(len(self.scenario.groups)))
+
+    @property
+    def train_groups(self) -> list[int]:
+        return list(self.groups) if self.groups is not None else self.all_groups
+
+    def but(self, **changes) -> "TrainJob":
+        """The same job with some fields replaced (a prerequisite or a group-specific member)."""
+        return dataclasses.replace(self, **changes)
+
+
 @dataclass
 class TrainRun:
     path: Path
     manifest: dict
 
 
-def _base_manifest(scenario: Scenario, cfg: TrainConfig, seed: int, command: str, kind: str, name: str) -> dict:
+def _base_manifest(job: TrainJob, kind: str, name: str, cfg: TrainConfig | None = None) -> dict:
+    scenario, cfg = job.scenario, job.cfg if cfg is None else cfg
     return {
         "kind": kind,
         "name": name,
@@ -71,14 +119,15 @@ def _base_manifest(scenario: Scenario, cfg: TrainConfig, seed: int, command: str
         "reward_scale": reward_scale(scenario),
         "gamma": cfg.gamma,
         "td": cfg.td,
-        "training": {"command": command, "config": cfg.to_dict(), "seed": seed},
+        "training": {"command": job.command, "config": cfg.to_dict(), "seed": job.seed},
         "code_version": code_version(),
     }
 
 
 def summary(scenario: Scenario, net, days: int) -> dict:
     floor = scenario.floor()
-    res = evaluate(floor, VDNPolicy(net, scenario.config.floor), list(range(len(scenario.groups))), days, [TEST_SEED], scenario.groups.labels)
+    groups = list(range(len(scenario.groups)))
+    res = evaluate(floor, VDNPolicy(net, scenario.config.floor), groups, days, [TEST_SEED], scenario.groups.labels)
     s = summarise(res)
     return {
         "days_per_group": days,
@@ -91,16 +140,20 @@ def summary(scenario: Scenario, net, days: int) -> dict:
     }
 
 
-def _vdn_run(scenario, cfg, selector, seed, out: Path, command, name, algo, selection, train_groups, eval_groups, summary_days, progress, extra=None, seed_transitions=None) -> TrainRun:
+def _vdn_run(job: TrainJob, selector: GroupSelector, name: str, extra: dict | None = None) -> TrainRun:
+    """Train the shared Q' for ``job`` under ``selector`` (validated on the job's training groups) and save it."""
+    out, cfg = Path(job.out), job.cfg
     out.mkdir(parents=True, exist_ok=True)
     if cfg.select == "auto":  # each method keeps the checkpoint that is best on its own objective
-        cfg = cfg.with_overrides(select="worst" if algo == "drmarl" else "mean")
-    res = train_vdn(scenario, cfg, selector, seed, eval_groups=eval_groups, curves_csv=out / "curves.csv", label=name, progress=progress, seed_transitions=seed_transitions)
-    manifest = _base_manifest(scenario, cfg, seed, command, "vdn", name)
-    manifest["algo"] = algo
-    manifest["group_selection"] = selection
+        cfg = cfg.with_overrides(select="worst" if job.algo == "drmarl" else "mean")
+    groups = job.train_groups
+    res = train_vdn(job.scenario, cfg, selector, job.seed, eval_groups=groups, curves_csv=out / "curves.csv",
+                    label=name, progress=job.progress, seed_transitions=job.seed_transitions)
+    manifest = _base_manifest(job, "vdn", name, cfg)
+    manifest["algo"] = job.algo
+    manifest["group_selection"] = job.group_selection
     manifest["net"] = res.shape.to_dict()
-    manifest["training_groups"] = [g + 1 for g in train_groups]
+    manifest["training_groups"] = [g + 1 for g in groups]
     manifest["training"].update({
         "episodes": cfg.episodes,
         "wall_s": round(res.wall_s, 3),
@@ -110,10 +163,110 @@ def _vdn_run(scenario, cfg, selector, seed, out: Path, command, name, algo, sele
         "selected_episode": res.selected_episode,
         **(extra or {}),
     })
-    if summary_days:
-        manifest["evaluation"] = summary(scenario, res.net, summary_days)
+    if job.summary_days:
+        manifest["evaluation"] = summary(job.scenario, res.net, job.summary_days)
     save_model(out, res.net, manifest)
     return TrainRun(out, manifest)
+
+
+def train_marl(job: TrainJob) -> TrainRun:
+    """VDN DQN on the job's groups, each episode's group drawn from them."""
+    return _vdn_run(job.but(group_selection=None), EpisodeGroups(job.train_groups), "marl", job.extra_manifest)
+
+
+def train_group_marl(job: TrainJob) -> TrainRun:
+    """One MARL policy per group, each trained on its group alone (and on its own recorded days)."""
+    out = Path(job.out)
+    members = {}
+    total = 0.0
+    for g in job.train_groups:
+        sub = f"group_{g + 1:02d}"
+        own = [tr for tr in job.seed_transitions if tr.group == g] if job.seed_transitions else None
+        member = job.but(algo="marl", out=out / sub, groups=[g], group_selection=None, summary_days=0,
+                         seed_transitions=own)
+        run = _vdn_run(member, EpisodeGroups([g]), f"marl-group-{g + 1}", job.extra_manifest)
+        members[str(g)] = sub
+        total += run.manifest["training"]["wall_s"]
+    manifest = _base_manifest(job, "group-specific", "group-specific")
+    manifest["members"] = members
+    manifest["training"].update({"episodes_per_group": job.cfg.episodes, "wall_s": round(total, 3)})
+    save_manifest(out, manifest)
+    return TrainRun(out, manifest)
+
+
+def train_cb_job(job: TrainJob) -> TrainRun:
+    """Algorithm 1: Q_CB explored with ``job.marl_model`` (a MARL policy on all groups is trained first if none)."""
+    scenario, cfg, out = job.scenario, job.cfg, Path(job.out)
+    prereq = {}
+    marl_model = job.marl_model
+    if marl_model is None:
+        marl_cfg = cfg.with_overrides(episodes=cfg.cb.marl_episodes or cfg.episodes)
+        marl_job = job.but(algo="marl", cfg=marl_cfg, out=out / "marl", groups=None, group_selection=None,
+                           summary_days=0, seed_transitions=None, extra_manifest=None)
+        run = _vdn_run(marl_job, EpisodeGroups(job.all_groups), "marl")
+        marl_model = run.path
+        prereq["marl_wall_s"] = run.manifest["training"]["wall_s"]
+    marl = load_model(marl_model, scenario.config.floor, kind="vdn")
+    res = train_cb(scenario, cfg, marl.net, job.seed, curves_csv=out / "cb_curves.csv", progress=job.progress)
+    ev = evaluate_cb(scenario, cfg, res.net, marl.net, days=max(1, job.summary_days), seed=TEST_SEED)
+    manifest = _base_manifest(job, "cb", "cb")
+    manifest["net"] = res.shape.to_dict()
+    manifest["n_groups"] = len(scenario.groups)
+    manifest["worst_case"] = cfg.worst_case
+    manifest["exploration_policy"] = str(Path(marl_model))
+    manifest["training"].update({"episodes": cfg.cb.episodes, "wall_s": round(res.wall_s, 3),
+                                 "env_steps": res.env_steps, **prereq})
+    manifest["evaluation"] = ev.to_dict()
+    save_model(out, res.net, manifest)
+    return TrainRun(out, manifest)
+
+
+def train_drmarl(job: TrainJob) -> TrainRun:
+    """Algorithm 2 on all groups, the group of each step chosen by ``job.group_selection``."""
+    scenario, cfg, selection = job.scenario, job.cfg, job.group_selection
+    if selection not in SELECTIONS:
+        raise ConfigError(f"drmarl needs --group-selection, one of {', '.join(SELECTIONS)}; got {selection!r}")
+    G = len(scenario.groups)
+    extra = {}
+    selector: GroupSelector
+    if selection == "cb":
+        cb_model = job.cb_model
+        if cb_model is None:
+            cb_job = TrainJob("cb", scenario, cfg, job.seed, Path(job.out) / "prereq_cb", groups=job.all_groups,
+                              command=job.command, summary_days=job.summary_days, progress=job.progress)
+            cb_run = run_job(cb_job)
+            cb_model = cb_run.path
+            t = cb_run.manifest["training"]
+            extra["prerequisite_wall_s"] = round(t["wall_s"] + t.get("marl_wall_s", 0.0), 3)
+        cb = load_model(cb_model, scenario.config.floor, kind="cb")
+        if cb.manifest.get("n_groups") != G:
+            raise ModelError(f"{cb_model} predicts {cb.manifest.get('n_groups')} groups, "
+                             f"scenario '{scenario.name}' has {G}")
+        extra["cb_model"] = str(Path(cb_model))
+        selector = BanditGroups(cb.net)
+    elif selection == "random":
+        selector = RandomGroups(G, seed=[job.seed, 5])
+    else:
+        selector = ExhaustiveGroups(cfg.worst_case, cfg.gamma, reward_scale(scenario), None)
+    return _vdn_run(job.but(groups=None), selector, f"drmarl-{selection}", {**extra, **(job.extra_manifest or {})})
+
+
+TRAINERS: dict[str, Callable[[TrainJob], TrainRun]] = {
+    "marl": train_marl,
+    "group-marl": train_group_marl,
+    "cb": train_cb_job,
+    "drmarl": train_drmarl,
+}
+ALGOS = tuple(TRAINERS)
+
+
+def run_job(job: TrainJob) -> TrainRun:
+    """Train ``job.algo`` as ``job`` says; ``job.seed_transitions`` fill the replay buffer of the Q' trainers
+    first."""
+    trainer = TRAINERS.get(job.algo)
+    if trainer is None:
+        raise ConfigError(f"unknown algorithm '{job.algo}' (choose from {', '.join(ALGOS)})")
+    return trainer(job)
 
 
 def train(
@@ -129,77 +282,9 @@ def train(
     command: str = "",
     summary_days: int = 2,
     progress: bool = True,
-    seed_transitions: list[tuple] | None = None,
+    seed_transitions: Sequence[Transition] | None = None,
     extra_manifest: dict | None = None,
 ) -> TrainRun:
-    """Train ``algo``; ``seed_transitions`` (recorded days) fill the replay buffer of the VDN trainers first."""
-    out = Path(out)
-    st = seed_transitions
-    G = len(scenario.groups)
-    all_groups = list(range(G))
-    groups = list(groups) if groups is not None else all_groups
-    if algo == "marl":
-        return _vdn_run(scenario, cfg, EpisodeGroups(groups), seed, out, command, "marl", "marl", None, groups, groups, summary_days, progress, extra_manifest, st)
-
-    if algo == "group-marl":
-        members = {}
-        total = 0.0
-        for g in groups:
-            sub = f"group_{g + 1:02d}"
-            own = [tr for tr in st if tr[6] == g] if st else None
-            run = _vdn_run(scenario, cfg, EpisodeGroups([g]), seed, out / sub, command, f"marl-group-{g + 1}", "marl", None, [g], [g], 0, progress, extra_manifest, own)
-            members[str(g)] = sub
-            total += run.manifest["training"]["wall_s"]
-        manifest = _base_manifest(scenario, cfg, seed, command, "group-specific", "group-specific")
-        manifest["members"] = members
-        manifest["training"].update({"episodes_per_group": cfg.episodes, "wall_s": round(total, 3)})
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "manifest.json").write_text(json.dumps({"format": "chute_mapper.model/1", **manifest}, indent=2) + "\n")
-        return TrainRun(out, manifest)
-
-    if algo == "cb":
-        prereq = {}
-        if marl_model is None:
-            marl_cfg = cfg.with_overrides(episodes=cfg.cb.marl_episodes or cfg.episodes)
-            run = _vdn_run(scenario, marl_cfg, EpisodeGroups(all_groups), seed, out / "marl", command, "marl", "marl", None, all_groups, all_groups, 0, progress)
-            marl_model = run.path
-            prereq["marl_wall_s"] = run.manifest["training"]["wall_s"]
-        marl = load_model(marl_model, scenario.config.floor)
-        if marl.manifest["kind"] != "vdn":
-            raise ModelError(f"{marl_model} is a '{marl.manifest['kind']}' model; Algorithm 1 explores with a MARL (vdn) policy")
-        res = train_cb(scenario, cfg, marl.net, seed, curves_csv=out / "cb_curves.csv", progress=progress)
-        ev = evaluate_cb(scenario, cfg, res.net, marl.net, days=max(1, summary_days), seed=TEST_SEED)
-        manifest = _base_manifest(scenario, cfg, seed, command, "cb", "cb")
-        manifest["net"] = res.shape.to_dict()
-        manifest["n_groups"] = G
-        manifest["worst_case"] = cfg.worst_case
-        manifest["exploration_policy"] = str(Path(marl_model))
-        manifest["training"].update({"episodes": cfg.cb.episodes, "wall_s": round(res.wall_s, 3), "env_steps": res.env_steps, **prereq})
-        manifest["evaluation"] = ev.to_dict()
-        save_model(out, res.net, manifest)
-        return TrainRun(out, manifest)
-
-    if algo == "drmarl":
-        if group_selection not in SELECTIONS:
-            raise ConfigError(f"drmarl needs --group-selection, one of {', '.join(SELECTIONS)}; got {group_selection!r}")
-        extra = {}
-        if group_selection == "cb":
-            if cb_model is None:
-                cb_run = train("cb", scenario, cfg, seed, out / "prereq_cb", groups=all_groups, command=command, summary_days=summary_days, progress=progress)
-                cb_model = cb_run.path
-                extra["prerequisite_wall_s"] = round(cb_run.manifest["training"]["wall_s"] + cb_run.manifest["training"].get("marl_wall_s", 0.0), 3)
-            cb = load_model(cb_model, scenario.config.floor)
-            if cb.manifest["kind"] != "cb":
-                raise ModelError(f"{cb_model} is a '{cb.manifest['kind']}' model, not a Q_CB predictor (train one with --algo cb)")
-            if cb.manifest.get("n_groups") != G:
-                raise ModelError(f"{cb_model} predicts {cb.manifest.get('n_groups')} groups, scenario '{scenario.name}' has {G}")
-            extra["cb_model"] = str(Path(cb_model))
-            selector = BanditGroups(cb.net)
-        elif group_selection == "random":
-            selector = RandomGroups(G, seed=[seed, 5])
-        else:
-            selector = ExhaustiveGroups(cfg.worst_case, cfg.gamma, reward_scale(scenario), None)
-        return _vdn_run(scenario, cfg, selector, seed, out, command, f"drmarl-{group_selection}", "drmarl", group_selection, all_groups, all_groups, summary_days, progress, {**extra, **(extra_manifest or {})}, st)
-
-    raise ConfigError(f"unknown algorithm '{algo}' (choose from {', '.join(ALGOS)})")
-
+    """``run_job(TrainJob(...))`` with the job's fields as arguments (the report generators call this)."""
+    return run_job(TrainJob(algo, scenario, cfg, seed, Path(out), groups, group_selection, marl_model, cb_model,
+                            command, summary_days, progress, seed_transitions, extra_manifest))
