@@ -34,10 +34,8 @@ def instances(rng, kind, n):
 
 def trained_instances(n: int) -> tuple[np.ndarray, np.ndarray]:
     """The shipped large-scale model's Q' and budgets at n states of days it runs itself."""
-    import torch
-
-    from chute_mapper.learning.model_io import resolve_model
-    from chute_mapper.learning.model_io import load_model
+    from chute_mapper.learning.model_io import load_model, resolve_model
+    from chute_mapper.learning.qnet import q_values
     from sim_node.scenario import Scenario
 
     sc = Scenario.load("large_scale")
@@ -45,16 +43,15 @@ def trained_instances(n: int) -> tuple[np.ndarray, np.ndarray]:
     floor = sc.floor()
     qs, budgets = [], []
     day = 0
-    with torch.no_grad():
-        while len(qs) < n:
-            obs = floor.reset([7, day], day % len(sc.groups))
-            while not floor.done and len(qs) < n:
-                q = net(torch.from_numpy(obs.features())[None])[0].double().numpy()
-                qs.append(q)
-                budgets.append(obs.budget)
-                floor.step(allocate(q, obs.budget))
-                obs = floor.observe()
-            day += 1
+    while len(qs) < n:
+        obs = floor.reset([7, day], day % len(sc.groups))
+        while not floor.done and len(qs) < n:
+            q = q_values(net, obs.features())  # float64, as allocate and objective take it
+            qs.append(q)
+            budgets.append(obs.budget)
+            floor.step(allocate(q, obs.budget))
+            obs = floor.observe()
+        day += 1
     return np.stack(qs), np.array(budgets)
 
 
@@ -75,8 +72,12 @@ def main() -> None:
     qs, bs = trained_q[picks], trained_b[picks]
     dp = statistics.median(median_ms(lambda q=q, b=b: allocate(q, int(b), "dp"), 20) for q, b in zip(qs, bs))
     ort = statistics.median(median_ms(lambda q=q, b=b: allocate(q, int(b), "ortools"), 1) for q, b in zip(qs, bs))
-    gap = max(abs(objective(q, allocate(q, int(b))) - objective(q, allocate(q, int(b), "ortools"))) for q, b in zip(qs, bs))
-    print(f"{'trained':>9s} {'day':>6s} {dp:>9.3f} {ort:>9.1f} {ort / dp:>7.0f}x  {gap:.1e}   (budgets {', '.join(str(int(b)) for b in bs)})")
+    gap = max(
+        abs(objective(q, allocate(q, int(b))) - objective(q, allocate(q, int(b), "ortools")))
+        for q, b in zip(qs, bs)
+    )
+    budget_list = ", ".join(str(int(b)) for b in bs)
+    print(f"{'trained':>9s} {'day':>6s} {dp:>9.3f} {ort:>9.1f} {ort / dp:>7.0f}x  {gap:.1e}   (budgets {budget_list})")
     B = 64
     for kind in ("random", "chute-cost", "trained"):
         if kind == "trained":
@@ -85,7 +86,9 @@ def main() -> None:
         else:
             q = instances(rng, kind, B)
             budgets = rng.integers(0, 188, B)
-        one_ort = statistics.median(median_ms(lambda i=i: allocate(q[i], int(budgets[i]), "ortools"), 1) for i in range(8))
+        one_ort = statistics.median(
+            median_ms(lambda i=i: allocate(q[i], int(budgets[i]), "ortools"), 1) for i in range(8)
+        )
         batch_actions = median_ms(lambda: allocate_batch(q, budgets), 5) / B
         batch_values64 = median_ms(lambda: best_values(q, budgets), 5) / B
         batch_values32 = median_ms(lambda: best_values(q, budgets, dtype=np.float32), 5) / B
@@ -93,7 +96,10 @@ def main() -> None:
         print(f"batched DP, {B} instances, {kind} Q, {span} (ms per instance; OR-Tools {one_ort:.1f} ms per instance)")
         print(f"  actions + values, float64 : {batch_actions:8.3f}   ({one_ort / batch_actions:5.0f}x OR-Tools)")
         print(f"  values only, float64      : {batch_values64:8.3f}   ({one_ort / batch_values64:5.0f}x OR-Tools)")
-        print(f"  values only, float32      : {batch_values32:8.3f}   ({one_ort / batch_values32:5.0f}x OR-Tools; training targets)")
+        print(
+            f"  values only, float32      : {batch_values32:8.3f}   "
+            f"({one_ort / batch_values32:5.0f}x OR-Tools; training targets)"
+        )
 
 
 if __name__ == "__main__":

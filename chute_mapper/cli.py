@@ -14,14 +14,14 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from chute_mapper.learning.model_io import ModelError, resolve_model
+from chute_mapper.mapping.baselines import BASELINES, ForecastStaticPolicy, forecast_distribution, make_baseline
+from chute_mapper.mapping.evaluation import format_table
+from chute_mapper.mapping.runner import RunResult, simulate
 from sim_node.config import ConfigError
 from sim_node.errors import InputError
 from sim_node.scenario import Scenario
 
-from chute_mapper.mapping.baselines import BASELINES, ForecastStaticPolicy, forecast_distribution, make_baseline
-from chute_mapper.learning.model_io import ModelError, resolve_model
-from chute_mapper.mapping.evaluation import format_table
-from chute_mapper.mapping.runner import RunResult, simulate
 
 class UsageError(InputError):
     """Bad input from the user; printed without a traceback."""
@@ -119,9 +119,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         ))
     except (ConfigError, ModelError) as exc:
         raise UsageError(str(exc)) from None
-    t = run.manifest.get("training", {})
-    print(f"wrote {run.path} ({run.manifest['kind']}, {t.get('wall_s', 0):.1f} s of training)")
-    ev = run.manifest.get("evaluation")
+    print(f"wrote {run.path} ({run.manifest.kind}, {run.manifest.training.wall_s:.1f} s of training)")
+    ev = run.manifest.evaluation
     if ev and "mean_recirculation_rate" in ev:
         print(
             f"test days: mean recirculation {100 * ev['mean_recirculation_rate']:.2f}% "
@@ -236,7 +235,8 @@ def cmd_bag_info(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({
             "bag": str(i.path), "message_count": i.message_count, "start_ns": i.start_ns, "end_ns": i.end_ns,
-            "topics": [{"name": t.name, "type": t.type_name, "count": t.count} for t in i.topics], "custom_data": i.custom_data,
+            "topics": [{"name": t.name, "type": t.type_name, "count": t.count} for t in i.topics],
+            "custom_data": i.custom_data,
         }, indent=2))
         return 0
     import datetime as dt
@@ -260,7 +260,8 @@ def cmd_bag_recover(args: argparse.Namespace) -> int:
         rep = recover(args.bag, args.out)
     except BagError as exc:
         raise UsageError(str(exc)) from None
-    print(f"recovered {rep.messages} messages from {rep.source} into {rep.output} (reading stopped at: {rep.stopped_at})")
+    print(f"recovered {rep.messages} messages from {rep.source} into {rep.output} "
+          f"(reading stopped at: {rep.stopped_at})")
     for t, n in sorted(rep.per_topic.items()):
         print(f"  {t:<22s} {n:>8d}")
     return 0
@@ -285,7 +286,8 @@ def describe_message(topic: str, msg, width: int) -> str:
         return text if len(text) < 4000 else text[:4000] + "\n..."
     if kind.endswith("DiagnosticArray"):
         st = msg.status[0]
-        head = f"stamp {msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d}; status '{st.name}' ({st.message}), hardware_id {st.hardware_id}"
+        stamp = f"{msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d}"
+        head = f"stamp {stamp}; status '{st.name}' ({st.message}), hardware_id {st.hardware_id}"
         return head + "\n" + "\n".join(f"  {kv.key}: {kv.value}" for kv in st.values)
     if kind.endswith("Clock"):
         return f"clock: {msg.clock.sec}.{msg.clock.nanosec:09d}"
@@ -295,8 +297,8 @@ def describe_message(topic: str, msg, width: int) -> str:
 def cmd_bag_echo(args: argparse.Namespace) -> int:
     import datetime as dt
 
-    from sim_node import topics as T
     from chute_mapper.bag.bagfile import BagError, messages
+    from sim_node import topics as T
 
     try:
         n = 0
@@ -353,7 +355,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("train", help="train a MARL, group-specific MARL, Q_CB or DRMARL model")
     t.add_argument("--algo", required=True, choices=("marl", "group-marl", "cb", "drmarl"))
-    t.add_argument("--group-selection", choices=("cb", "random", "exhaustive"), help="drmarl: how each step's group is chosen")
+    t.add_argument("--group-selection", choices=("cb", "random", "exhaustive"),
+                   help="drmarl: how each step's group is chosen")
     t.add_argument("--scenario", default="simplified")
     t.add_argument("--episodes", type=int, help="training episodes (default: the scenario's training config)")
     t.add_argument("--seed", type=int, default=0)
@@ -364,7 +367,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--config", help="YAML file of training settings (overrides the scenario's defaults)")
     t.add_argument("--summary-days", type=int, default=2, help="test days per group for the manifest's evaluation")
     t.add_argument("--from-bags", help="train from recorded days: a bag, or a folder of bags (groups by SAA over them)")
-    t.add_argument("--grouping", help="with --from-bags: YAML file mapping ISO dates to group labels (default: week number)")
+    t.add_argument("--grouping",
+                   help="with --from-bags: YAML file mapping ISO dates to group labels (default: week number)")
     t.add_argument("--strict", action="store_true", help="with --from-bags: stop at the first bag that cannot be read")
     t.add_argument("--no-progress", action="store_true")
     t.set_defaults(func=cmd_train)

@@ -78,7 +78,10 @@ class DepartureConfig:
 
     def __post_init__(self) -> None:
         _check(len(self.periods_steps) > 0, "departures.periods_steps must not be empty")
-        _check(all(p >= 1 for p in self.periods_steps), f"departures.periods_steps must be >= 1, got {self.periods_steps}")
+        _check(
+            all(p >= 1 for p in self.periods_steps),
+            f"departures.periods_steps must be >= 1, got {self.periods_steps}",
+        )
 
 
 @dataclass(frozen=True)
@@ -104,7 +107,10 @@ class FloorConfig:
         _check(self.step_minutes > 0, f"floor.step_minutes must be > 0, got {self.step_minutes}")
         _check(self.chute_cost >= 0, f"floor.chute_cost must be >= 0, got {self.chute_cost}")
         if self.vehicle_capacity is not None:
-            _check(self.vehicle_capacity >= 1, f"floor.vehicle_capacity must be >= 1 or null, got {self.vehicle_capacity}")
+            _check(
+                self.vehicle_capacity >= 1,
+                f"floor.vehicle_capacity must be >= 1 or null, got {self.vehicle_capacity}",
+            )
         if self.induct_capacity is not None:
             _check(self.induct_capacity >= 1, f"floor.induct_capacity must be >= 1 or null, got {self.induct_capacity}")
 
@@ -162,9 +168,15 @@ class HistoryConfig:
             len(self.groups_per_year) == self.years,
             f"induction.history.groups_per_year needs one entry per year ({self.years}), got {self.groups_per_year}",
         )
-        _check(all(1 <= g <= 52 for g in self.groups_per_year), f"induction.history.groups_per_year entries must be in 1..52, got {self.groups_per_year}")
+        _check(
+            all(1 <= g <= 52 for g in self.groups_per_year),
+            f"induction.history.groups_per_year entries must be in 1..52, got {self.groups_per_year}",
+        )
         _check(len(self.waves) >= 1, "induction.history.waves must not be empty")
-        _check(0 <= self.residential_fraction + self.business_fraction <= 1, "induction.history: residential_fraction + business_fraction must be in [0, 1]")
+        _check(
+            0 <= self.residential_fraction + self.business_fraction <= 1,
+            "induction.history: residential_fraction + business_fraction must be in [0, 1]",
+        )
         _check(self.weekend_factor > 0, f"induction.history.weekend_factor must be > 0, got {self.weekend_factor}")
         _check(self.wave_concentration > 0, "induction.history.wave_concentration must be > 0")
         _check(0 < self.base_level < 1, f"induction.history.base_level must be in (0, 1), got {self.base_level}")
@@ -187,7 +199,10 @@ class InductionConfig:
     def __post_init__(self) -> None:
         _check(self.volume >= 1, f"induction.volume must be >= 1, got {self.volume}")
         if self.kind == "normal_groups":
-            _check(self.normal_groups is not None, "induction.kind is normal_groups but induction.normal_groups is missing")
+            _check(
+                self.normal_groups is not None,
+                "induction.kind is normal_groups but induction.normal_groups is missing",
+            )
         if self.kind == "history":
             _check(self.history is not None, "induction.kind is history but induction.history is missing")
 

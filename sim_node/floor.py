@@ -27,7 +27,8 @@ from typing import Sequence
 import numpy as np
 
 from sim_node.config import FloorConfig
-from sim_node.induction import DayNoise, GroupSet, arrivals as draw_arrivals
+from sim_node.induction import DayNoise, GroupSet
+from sim_node.induction import arrivals as draw_arrivals
 
 INT = np.int64
 
@@ -130,7 +131,9 @@ class FloorState:
 
     def take(self, index: int) -> "FloorState":
         """Copy ``index`` of the batch as a batch of one."""
-        return FloorState(**{f.name: (v[index : index + 1].copy() if isinstance(v, np.ndarray) else v) for f, v in self._items()})
+        return FloorState(
+            **{f.name: (v[index : index + 1].copy() if isinstance(v, np.ndarray) else v) for f, v in self._items()}
+        )
 
     def repeat(self, groups: Sequence[int]) -> "FloorState":
         """Copies of a single-copy state, one per entry of ``groups``."""
@@ -179,7 +182,9 @@ def validate_actions(actions, budget: int, step: int, cfg: FloorConfig) -> np.nd
     a = np.asarray(actions)
     D = cfg.n_destinations
     if a.shape != (D,):
-        raise InfeasibleActionError(f"step {step}: joint action must have one entry per destination ({D}), got shape {a.shape}")
+        raise InfeasibleActionError(
+            f"step {step}: joint action must have one entry per destination ({D}), got shape {a.shape}"
+        )
     if a.dtype.kind not in "iub":
         if a.dtype.kind != "f" or not np.all(np.isfinite(a)) or not np.all(a == np.round(a)):
             raise InfeasibleActionError(f"step {step}: actions must be integers, got {a.dtype} values {a[:8]}...")
@@ -199,7 +204,12 @@ def validate_actions(actions, budget: int, step: int, cfg: FloorConfig) -> np.nd
     return a
 
 
-def advance(dyn: FloorDynamics, st: FloorState, actions: np.ndarray, arrivals: np.ndarray) -> tuple[FloorState, StepOutcome]:
+def advance(
+    dyn: FloorDynamics,
+    st: FloorState,
+    actions: np.ndarray,
+    arrivals: np.ndarray,
+) -> tuple[FloorState, StepOutcome]:
     """One step for every copy in the batch; ``actions`` and ``arrivals`` are (B, D) and already valid.
 
     ``st`` may also be a single copy (arrays (1, D)) with ``groups`` of length B: numpy broadcasting then
@@ -317,7 +327,17 @@ class FloorObservation:
         )[0]
 
 
-def observation_features(cfg: FloorConfig, step, budget, chutes, recirc_total, recirc_last, load, to_dep, closed) -> np.ndarray:
+def observation_features(
+    cfg: FloorConfig,
+    step,
+    budget,
+    chutes,
+    recirc_total,
+    recirc_last,
+    load,
+    to_dep,
+    closed,
+) -> np.ndarray:
     """Batched features: inputs are (B,) or (B, D); returns (B, D, F) float32."""
     B, D = np.shape(chutes)
     k = float(cfg.chute_capacity)

@@ -11,11 +11,11 @@ its own (its generator is seeded by the day index).
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as dt
 import hashlib
 import json
 import os
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -83,7 +83,10 @@ class SyntheticHistory:
             last_departure = np.full(n_destinations, n_steps - 1)
         self.last_departure = np.asarray(last_departure, dtype=np.int64)
         if self.last_departure.shape != (n_destinations,):
-            raise ValueError(f"last_departure needs one step per destination ({n_destinations}), got {self.last_departure.shape}")
+            raise ValueError(
+                f"last_departure needs one step per destination ({n_destinations}), "
+                f"got {self.last_departure.shape}"
+            )
         self.days = self._calendar()
         self._layout(years_total=cfg.years + 1)  # one extra year for out-of-set distributions
 
@@ -215,7 +218,7 @@ class SyntheticHistory:
         """
         year = self.cfg.years + 1
         out = []
-        for k, block in enumerate(week_blocks(4)):
+        for _, block in enumerate(week_blocks(4)):
             week = int(block[len(block) // 2])
             p = self.expected_probs(year, week, 2)
             out.append(InductionDistribution(f"Y{year} w{block[0]:02d}-{block[-1]:02d}", p, self.volume, "per_day"))
@@ -227,7 +230,10 @@ def _cache_path(cache_dir: Path | None, name: str) -> Path | None:
         env = os.environ.get("CHUTE_MAPPER_CACHE")
         if env == "off":
             return None
-        cache_dir = Path(env) if env else Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "chute_mapper"
+        if env:
+            cache_dir = Path(env)
+        else:
+            cache_dir = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "chute_mapper"
     try:
         cache_dir.mkdir(parents=True, exist_ok=True)
     except OSError:

@@ -171,7 +171,8 @@ class SimNode(Node):
             self.get_logger().warning(f"day {info.day} step {applied.step}: no assignment within {wait_s:.3f} s, "
                                       "applying the fallback")
         elif applied.cause == "infeasible_assignments":
-            self.get_logger().warning(f"day {info.day}: infeasible assignment ({applied.reason}), applying the fallback")
+            self.get_logger().warning(f"day {info.day}: infeasible assignment ({applied.reason}), "
+                                      "applying the fallback")
         out, n, t = applied.outcome, self.cfg.n_destinations, applied.step
         self.pub[T.FLOOR_INDUCTION].publish(
             T.table_msg(T.INDUCTION_FIELDS, {"step": t, "day": info.day, "arrived": out.arrivals}, n))

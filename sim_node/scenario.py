@@ -40,7 +40,7 @@ class Scenario:
         ind, floor = self.config.induction, self.config.floor
         if ind.kind == "normal_groups":
             dists = []
-            for g, mu in enumerate(ind.normal_groups.means):
+            for _, mu in enumerate(ind.normal_groups.means):
                 p = normal_destination_probabilities(mu, ind.normal_groups.sigma, floor.n_destinations)
                 probs = np.tile(p, (floor.n_steps, 1))
                 dists.append(InductionDistribution(f"mu={mu:g}", probs, ind.volume, "per_step"))
@@ -50,7 +50,9 @@ class Scenario:
     def group_index(self, number: int) -> int:
         """User-facing groups are numbered from 1 as in the paper; inside they are 0-based."""
         if not 1 <= number <= len(self.groups):
-            raise ValueError(f"group {number} does not exist in scenario '{self.name}' (groups are 1..{len(self.groups)})")
+            raise ValueError(
+                f"group {number} does not exist in scenario '{self.name}' (groups are 1..{len(self.groups)})"
+            )
         return number - 1
 
     def years(self) -> list[int]:

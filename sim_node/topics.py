@@ -19,8 +19,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
-from sim_node.errors import InputError
 from sim_node.config import FloorConfig, ScenarioConfig, from_mapping
+from sim_node.errors import InputError
 from sim_node.floor import DayMetrics, FloorObservation
 
 # topic -> message type
@@ -47,7 +47,17 @@ TYPES = {
     MAPPER_INFO: "std_msgs/msg/String",
 }
 LATCHED = {FLOOR_INFO, MAPPER_INFO, DAY_METRICS}  # transient local: late joiners get the last ones
-RECORDED = (CLOCK, FLOOR_INFO, FLOOR_STATE, FLOOR_INDUCTION, FLOOR_OUTCOME, DAY_METRICS, ASSIGNMENT, MAPPER_LATENCY, MAPPER_INFO)
+RECORDED = (
+    CLOCK,
+    FLOOR_INFO,
+    FLOOR_STATE,
+    FLOOR_INDUCTION,
+    FLOOR_OUTCOME,
+    DAY_METRICS,
+    ASSIGNMENT,
+    MAPPER_LATENCY,
+    MAPPER_INFO,
+)
 
 STATE_FIELDS = (
     "step", "day", "chutes_available", "chutes_assigned", "recirculated_total", "recirculated_last",
@@ -79,8 +89,18 @@ def qos(topic: str, depth: int | None = None):
 
     if topic in LATCHED:
         d = depth or (100 if topic == DAY_METRICS else 1)
-        return QoSProfile(depth=d, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    return QoSProfile(depth=depth or STEP_DEPTH, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+        return QoSProfile(
+            depth=d,
+            history=HistoryPolicy.KEEP_LAST,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+    return QoSProfile(
+        depth=depth or STEP_DEPTH,
+        history=HistoryPolicy.KEEP_LAST,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
 
 
 def message_class(type_name: str):
@@ -162,7 +182,8 @@ def state_msg(obs: FloorObservation, day: int):
     cols = {
         "step": obs.step, "day": day, "chutes_available": obs.budget, "chutes_assigned": obs.chutes_assigned,
         "recirculated_total": obs.recirculated_total, "recirculated_last": obs.recirculated_last,
-        "vehicle_load": obs.vehicle_load, "steps_to_departure": obs.steps_to_departure, "closed": obs.closed.astype(np.int32),
+        "vehicle_load": obs.vehicle_load, "steps_to_departure": obs.steps_to_departure,
+        "closed": obs.closed.astype(np.int32),
     }
     return table_msg(STATE_FIELDS, cols, obs.cfg.n_destinations)
 
@@ -185,7 +206,12 @@ def observation_from_table(table: Mapping[str, np.ndarray], cfg: FloorConfig) ->
 
 
 # ---------------------------------------------------------------------------------------------- floor info
-def floor_info_text(scenario: ScenarioConfig, features: Sequence[str], groups: Sequence[str], sim: Mapping[str, Any]) -> str:
+def floor_info_text(
+    scenario: ScenarioConfig,
+    features: Sequence[str],
+    groups: Sequence[str],
+    sim: Mapping[str, Any],
+) -> str:
     return yaml.safe_dump(
         {
             "format": INFO_FORMAT,
@@ -204,7 +230,8 @@ def parse_floor_info(text: str) -> dict[str, Any]:
     except yaml.YAMLError as exc:
         raise TopicError(f"floor info is not YAML ({exc})") from None
     if not isinstance(data, dict) or data.get("format") != INFO_FORMAT:
-        raise TopicError(f"floor info format is {data.get('format') if isinstance(data, dict) else None!r}, expected {INFO_FORMAT!r}")
+        found = data.get("format") if isinstance(data, dict) else None
+        raise TopicError(f"floor info format is {found!r}, expected {INFO_FORMAT!r}")
     return data
 
 
@@ -229,8 +256,29 @@ def day_metrics_msg(metrics: DayMetrics, extra: Mapping[str, Any], stamp_ns: int
     return arr
 
 
-METRIC_TYPES = {f: int for f in ("arrived", "throughput", "recirculation_amount", "missed_departure", "unsorted_end", "chutes_assigned", "chute_releases", "fallback_steps", "day", "group", "seed", "stale_assignments", "duplicate_assignments", "infeasible_assignments", "missing_assignments")}
-METRIC_TYPES.update({f: float for f in ("recirculation_rate", "total_reward", "round_trip_p50_ms", "round_trip_p99_ms", "day_wall_s")})
+METRIC_TYPES = {
+    f: int
+    for f in (
+        "arrived",
+        "throughput",
+        "recirculation_amount",
+        "missed_departure",
+        "unsorted_end",
+        "chutes_assigned",
+        "chute_releases",
+        "fallback_steps",
+        "day",
+        "group",
+        "seed",
+        "stale_assignments",
+        "duplicate_assignments",
+        "infeasible_assignments",
+        "missing_assignments",
+    )
+}
+METRIC_TYPES.update(
+    {f: float for f in ("recirculation_rate", "total_reward", "round_trip_p50_ms", "round_trip_p99_ms", "day_wall_s")}
+)
 
 
 def parse_day_metrics(msg) -> dict[str, Any]:

@@ -2,7 +2,8 @@ import itertools
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from chute_mapper.mapping.allocation import AllocationError, allocate, allocate_batch, best_values, objective
@@ -65,7 +66,9 @@ def test_large_instance_agrees(large_scale):
     rng = np.random.default_rng(5)
     q = rng.normal(size=(120, 11)) * 10
     for budget in (0, 10, 30, 187):
-        assert objective(q, allocate(q, budget)) == pytest.approx(objective(q, allocate(q, budget, "ortools")), abs=1e-6)
+        assert objective(q, allocate(q, budget)) == pytest.approx(
+            objective(q, allocate(q, budget, "ortools")), abs=1e-6
+        )
 
 
 def test_batched_dp_equals_single_dp():

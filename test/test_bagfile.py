@@ -13,7 +13,10 @@ from chute_mapper.bag.msgdefs import MessageDefinitionError, definition
 
 def _table(i, n=50):
     m = Int32MultiArray()
-    m.layout.dim = [MultiArrayDimension(label="field:step,x", size=2, stride=2 * n), MultiArrayDimension(label="destination", size=n, stride=n)]
+    m.layout.dim = [
+        MultiArrayDimension(label="field:step,x", size=2, stride=2 * n),
+        MultiArrayDimension(label="destination", size=n, stride=n),
+    ]
     m.data = array.array("i", np.concatenate([np.full(n, i), np.arange(n) * i]).astype(np.int32).tobytes())
     return m
 

@@ -1,24 +1,31 @@
-import math
 from collections import Counter
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import stats
 
-from chute_mapper.mapping.baselines import RandomPolicy, ReactivePolicy, StaticPolicy, forecast_distribution, make_baseline, static_targets
-from sim_node.fallback import take_top_units
-from chute_mapper.mapping.runner import run_day, simulate
+from chute_mapper.mapping.baselines import (
+    RandomPolicy,
+    ReactivePolicy,
+    StaticPolicy,
+    forecast_distribution,
+    make_baseline,
+    static_targets,
+)
+from chute_mapper.mapping.runner import simulate
 from sim_node.config import FloorConfig
+from sim_node.fallback import take_top_units
 from sim_node.floor import FloorObservation
 
 
 def _obs(cfg: FloorConfig, budget, chutes, recirc_last, step=0):
     D = cfg.n_destinations
     return FloorObservation(
-        cfg=cfg, step=step, budget=budget, chutes_assigned=np.asarray(chutes), recirculated_total=np.asarray(recirc_last),
-        recirculated_last=np.asarray(recirc_last), vehicle_load=np.zeros(D, int), steps_to_departure=np.zeros(D, int),
-        closed=np.zeros(D, bool),
+        cfg=cfg, step=step, budget=budget, chutes_assigned=np.asarray(chutes),
+        recirculated_total=np.asarray(recirc_last), recirculated_last=np.asarray(recirc_last),
+        vehicle_load=np.zeros(D, int), steps_to_departure=np.zeros(D, int), closed=np.zeros(D, bool),
     )
 
 

@@ -12,7 +12,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_simulate_prints_per_day_and_mean(capsys):
-    assert main(["simulate", "--scenario", "simplified", "--policy", "reactive", "--group", "2", "--days", "2", "--seed", "3"]) == 0
+    args = [
+        "simulate", "--scenario", "simplified", "--policy", "reactive",
+        "--group", "2", "--days", "2", "--seed", "3",
+    ]
+    assert main(args) == 0
     out = capsys.readouterr().out
     assert "group 2 (mu=-3)" in out
     lines = out.splitlines()
@@ -24,7 +28,11 @@ def test_simulate_json_matches_in_process_run(capsys, simplified):
     from chute_mapper.mapping.baselines import ReactivePolicy
     from chute_mapper.mapping.runner import simulate
 
-    assert main(["simulate", "--scenario", "simplified", "--policy", "reactive", "--group", "5", "--days", "2", "--seed", "9", "--json"]) == 0
+    args = [
+        "simulate", "--scenario", "simplified", "--policy", "reactive",
+        "--group", "5", "--days", "2", "--seed", "9", "--json",
+    ]
+    assert main(args) == 0
     out = json.loads(capsys.readouterr().out)
     ref = simulate(simplified.floor(), ReactivePolicy(simplified.config.floor), 4, 2, 9)
     assert out["group"] == 5 and out["policy"] == "reactive"
@@ -33,7 +41,11 @@ def test_simulate_json_matches_in_process_run(capsys, simplified):
 
 
 def test_static_with_a_year_forecast(capsys):
-    assert main(["simulate", "--scenario", "large_scale", "--policy", "static", "--forecast", "year4", "--group", "1", "--json"]) == 0
+    args = [
+        "simulate", "--scenario", "large_scale", "--policy", "static",
+        "--forecast", "year4", "--group", "1", "--json",
+    ]
+    assert main(args) == 0
     assert json.loads(capsys.readouterr().out)["forecast"] == "year4"
 
 
@@ -57,17 +69,24 @@ def test_console_script_is_installed():
     exe = Path(sys.executable).parent / "chute-mapper"
     assert exe.exists(), "run `make venv` (pip install -e .) first"
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    r = subprocess.run([str(exe), "simulate", "--days", "1", "--json"], capture_output=True, text=True, env=env, timeout=120)
+    r = subprocess.run(
+        [str(exe), "simulate", "--days", "1", "--json"], capture_output=True, text=True, env=env, timeout=120
+    )
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["scenario"] == "simplified"
 
 
 def test_evaluate_table_shows_rate_throughput_and_amount_as_the_json_does(capsys):
-    args = ["evaluate", "--model", "default", "--policy", "reactive", "--scenario", "simplified", "--groups", "1,2", "--days", "1", "--seeds", "0"]
+    args = [
+        "evaluate", "--model", "default", "--policy", "reactive", "--scenario", "simplified",
+        "--groups", "1,2", "--days", "1", "--seeds", "0",
+    ]
     assert main(args + ["--json"]) == 0
     ev = json.loads(capsys.readouterr().out)
     assert main(args) == 0
-    rows = {line.split()[0]: line for line in capsys.readouterr().out.splitlines() if line.split()[:1] in (["1"], ["2"])}
+    rows = {
+        line.split()[0]: line for line in capsys.readouterr().out.splitlines() if line.split()[:1] in (["1"], ["2"])
+    }
     for policy in ev["policies"].values():
         for g in policy["groups"]:
             cell = f"{100 * g['recirculation_rate']:.2f} ({g['throughput']:>8.0f}, {g['recirculation_amount']:>7.0f})"

@@ -1,8 +1,7 @@
-import dataclasses
-
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from chute_mapper.mapping.baselines import RandomPolicy, ReactivePolicy
 from sim_node.config import FloorConfig

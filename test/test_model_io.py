@@ -10,6 +10,7 @@ from chute_mapper.learning.model_io import (
     load_group_specific,
     load_model,
     read_manifest,
+    resolve_model,
     save_manifest,
     save_model,
 )
@@ -92,7 +93,7 @@ def test_weights_that_do_not_match_the_manifest_are_refused(tmp_path, simplified
 def test_load_model_checks_the_kind_and_a_weightless_manifest_is_a_model_directory(tmp_path, simplified):
     cfg = simplified.config.floor
     path, _ = _save(tmp_path, cfg)
-    assert load_model(path, cfg, kind="vdn").manifest["kind"] == "vdn"
+    assert load_model(path, cfg, kind="vdn").manifest.kind == "vdn"
     with pytest.raises(ModelError, match="is a 'vdn' model, not a Q_CB predictor"):
         load_model(path, cfg, kind="cb")
     top = {"kind": "group-specific", "name": "gs", "scenario": {"name": "x"}, "floor": floor_signature(cfg),
@@ -101,8 +102,29 @@ def test_load_model_checks_the_kind_and_a_weightless_manifest_is_a_model_directo
     text = (tmp_path / "manifest.json").read_text()
     assert text == json.dumps({"format": "chute_mapper.model/1", **top}, indent=2) + "\n"
     manifest, members = load_group_specific(tmp_path, cfg)
-    assert manifest["name"] == "gs" and set(members) == {0}
+    assert manifest.name == "gs" and set(members) == {0}
     with pytest.raises(ModelError, match="not a set of group-specific models"):
         load_group_specific(path, cfg)
     with pytest.raises(ModelError, match="one model per group"):
         load_model(tmp_path, cfg)
+
+
+def test_the_shipped_manifests_read_and_write_back_without_losing_a_field():
+    for name in ("simplified", "large_scale"):
+        path = resolve_model("default", name)
+        data = json.loads((path / "manifest.json").read_text())
+        typed = read_manifest(path)
+        assert typed.to_dict() == data  # every key kept (order aside)
+        assert typed.training.wall_s > 0 and typed.net is not None and typed.floor.n_agents > 0
+
+
+def test_a_manifest_field_of_the_wrong_type_is_refused_naming_the_field(tmp_path, simplified):
+    path, _ = _save(tmp_path, simplified.config.floor)
+    data = json.loads((path / "manifest.json").read_text())
+    for field, value, words in (("floor", {**data["floor"], "n_agents": "many"}, "'n_agents'"),
+                                ("groups", "g1", "'groups'"),
+                                ("training", {"wall_s": "long"}, "'wall_s'"), ("net", {"n_agents": 3}, "'net'")):
+        bad = {**data, field: value}
+        (path / "manifest.json").write_text(json.dumps(bad))
+        with pytest.raises(ModelError, match=words):
+            read_manifest(path)

@@ -24,7 +24,10 @@ def test_required_layout_exists():
 
 def test_wheel_installs_the_ament_index_marker_and_package_xml(tmp_path):
     r = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(tmp_path), str(ROOT)],
+        [
+            sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+            "-w", str(tmp_path), str(ROOT),
+        ],
         capture_output=True, text=True, timeout=300,
     )
     assert r.returncode == 0, r.stderr

@@ -1,4 +1,3 @@
-import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
 

@@ -8,7 +8,6 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -60,8 +59,9 @@ def _wait(cond, timeout, what):
 
 def _day_client(ros, ready, what):
     """A client of the sim's start_day service, once the service is up and ``ready()`` holds."""
-    from sim_node import topics as T
     from std_srvs.srv import Trigger
+
+    from sim_node import topics as T
 
     client = ros.create_client(Trigger, T.START_DAY_SERVICE)
     assert client.wait_for_service(timeout_sec=30)
@@ -90,8 +90,8 @@ def lockstep_run(tmp_path_factory):
 
 
 def test_a_lockstep_day_over_ros_equals_the_in_process_day(lockstep_run, large_scale):
-    from chute_mapper.learning.model_io import resolve_model
     from chute_mapper.learning.learned_policy import VDNPolicy
+    from chute_mapper.learning.model_io import resolve_model
     from chute_mapper.mapping.runner import run_day
 
     out, _ = lockstep_run
@@ -137,8 +137,13 @@ def test_bag_log_times_are_simulated_time(lockstep_run):
 
 def test_open_loop_replay_reproduces_every_recorded_assignment(lockstep_run):
     _, run_dir = lockstep_run
-    r = subprocess.run([PY, str(REPLAY), str(run_dir / "bag"), "--open-loop", "--model", "default", "--domain", str(DOMAIN), "--json", "--run-dir", str(run_dir / "replay")],
-                       capture_output=True, text=True, timeout=300, env=dict(os.environ))
+    r = subprocess.run(
+        [
+            PY, str(REPLAY), str(run_dir / "bag"), "--open-loop", "--model", "default",
+            "--domain", str(DOMAIN), "--json", "--run-dir", str(run_dir / "replay"),
+        ],
+        capture_output=True, text=True, timeout=300, env=dict(os.environ),
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     res = json.loads(r.stdout[r.stdout.index("{"):])
     assert res["compared"] == 132 and res["equal"] == 132 and res["equal_pct"] == 100.0
@@ -167,9 +172,25 @@ def test_killing_the_mapper_mid_day_falls_back_and_a_restarted_mapper_is_used_ag
 
     env = ros_env(DOMAIN, tmp_path / "ros_log")
     outcomes, metrics = [], []
-    s1 = ros.create_subscription(T.message_class(T.TYPES[T.FLOOR_OUTCOME]), T.FLOOR_OUTCOME, lambda m: outcomes.append(T.parse_table(m)), T.qos(T.FLOOR_OUTCOME))
-    s2 = ros.create_subscription(T.message_class(T.TYPES[T.DAY_METRICS]), T.DAY_METRICS, lambda m: metrics.append(T.parse_day_metrics(m)), T.qos(T.DAY_METRICS))
-    sim = _start("sim", "sim_node", {"scenario": "large_scale", "group": 5, "mode": "realtime", "step_period_s": 0.1, "seed": 1}, env, tmp_path)
+    s1 = ros.create_subscription(
+        T.message_class(T.TYPES[T.FLOOR_OUTCOME]),
+        T.FLOOR_OUTCOME,
+        lambda m: outcomes.append(T.parse_table(m)),
+        T.qos(T.FLOOR_OUTCOME),
+    )
+    s2 = ros.create_subscription(
+        T.message_class(T.TYPES[T.DAY_METRICS]),
+        T.DAY_METRICS,
+        lambda m: metrics.append(T.parse_day_metrics(m)),
+        T.qos(T.DAY_METRICS),
+    )
+    sim = _start(
+        "sim",
+        "sim_node",
+        {"scenario": "large_scale", "group": 5, "mode": "realtime", "step_period_s": 0.1, "seed": 1},
+        env,
+        tmp_path,
+    )
     mapper = _start("mapper", "mapper_node", {"model": "default"}, env, tmp_path)
     mapper2 = None
     try:
@@ -202,16 +223,32 @@ def test_killing_the_mapper_mid_day_falls_back_and_a_restarted_mapper_is_used_ag
 def test_sigkill_of_the_recorder_loses_about_the_last_second_and_recover_repairs_the_bag(ros, tmp_path):
     from rosbags.highlevel import AnyReader
 
-    from sim_node import topics as T
     from chute_mapper.bag.bagfile import BagError, info, recover
+    from sim_node import topics as T
 
     env = ros_env(DOMAIN, tmp_path / "ros_log")
     states, metrics = [], []
-    s1 = ros.create_subscription(T.message_class(T.TYPES[T.FLOOR_STATE]), T.FLOOR_STATE, lambda m: states.append(time.monotonic()), T.qos(T.FLOOR_STATE))
-    s2 = ros.create_subscription(T.message_class(T.TYPES[T.DAY_METRICS]), T.DAY_METRICS, lambda m: metrics.append(m), T.qos(T.DAY_METRICS))
+    s1 = ros.create_subscription(
+        T.message_class(T.TYPES[T.FLOOR_STATE]),
+        T.FLOOR_STATE,
+        lambda m: states.append(time.monotonic()),
+        T.qos(T.FLOOR_STATE),
+    )
+    s2 = ros.create_subscription(
+        T.message_class(T.TYPES[T.DAY_METRICS]),
+        T.DAY_METRICS,
+        lambda m: metrics.append(m),
+        T.qos(T.DAY_METRICS),
+    )
     bag = tmp_path / "bag"
     rec = _start("recorder", "recorder", {"output": str(bag)}, env, tmp_path)
-    sim = _start("sim", "sim_node", {"scenario": "large_scale", "group": 2, "mode": "realtime", "step_period_s": 0.05, "fallback": "reactive"}, env, tmp_path)
+    sim = _start(
+        "sim",
+        "sim_node",
+        {"scenario": "large_scale", "group": 2, "mode": "realtime", "step_period_s": 0.05, "fallback": "reactive"},
+        env,
+        tmp_path,
+    )
     try:
         rec.wait_ready(60)
         sim.wait_ready(60)
@@ -316,12 +353,25 @@ def test_the_sim_ignores_stale_duplicate_and_infeasible_answers(ros, tmp_path):
             send(step, zeros)
 
     s1 = ros.create_subscription(T.message_class(T.TYPES[T.FLOOR_STATE]), T.FLOOR_STATE, answer, T.qos(T.FLOOR_STATE))
-    s2 = ros.create_subscription(T.message_class(T.TYPES[T.DAY_METRICS]), T.DAY_METRICS, lambda m: metrics.append(T.parse_day_metrics(m)), T.qos(T.DAY_METRICS))
-    sim = _start("sim", "sim_node", {"scenario": "simplified", "assignment_timeout_s": 0.5, "fallback": "none"}, env, tmp_path)
+    s2 = ros.create_subscription(
+        T.message_class(T.TYPES[T.DAY_METRICS]),
+        T.DAY_METRICS,
+        lambda m: metrics.append(T.parse_day_metrics(m)),
+        T.qos(T.DAY_METRICS),
+    )
+    sim = _start(
+        "sim",
+        "sim_node",
+        {"scenario": "simplified", "assignment_timeout_s": 0.5, "fallback": "none"},
+        env,
+        tmp_path,
+    )
     try:
         sim.wait_ready(60)
         # our own endpoints matched to the sim's (not just the graph), as the sim itself waits for a mapper's
-        client = _day_client(ros, lambda: s1.get_publisher_count() >= 1 and pub.get_subscription_count() >= 1, "the sim to connect")
+        client = _day_client(
+            ros, lambda: s1.get_publisher_count() >= 1 and pub.get_subscription_count() >= 1, "the sim to connect"
+        )
         _start_day(client)
         _wait(lambda: len(metrics) >= 1, 60, "the end of the day")
         _start_day(client, "the second start_day")

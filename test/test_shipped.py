@@ -4,9 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from chute_mapper.learning.model_io import resolve_model
-from chute_mapper.learning.model_io import load_model
 from chute_mapper.bag.recorded import read_days
+from chute_mapper.learning.model_io import load_model, resolve_model
 from chute_mapper.learning.training.offline import load_recorded
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -17,10 +16,10 @@ def test_the_default_models_are_drmarl_with_q_cb_and_fit_their_floor(request, na
     sc = request.getfixturevalue(name)
     m = load_model(resolve_model("default", name), sc.config.floor)
     mf = m.manifest
-    assert mf["kind"] == "vdn" and mf["algo"] == "drmarl" and mf["group_selection"] == "cb"
-    assert mf["scenario"]["digest"] == sc.config.digest()
-    assert mf["shipped"]["reproduce"].startswith("chute-mapper train --algo drmarl --group-selection cb")
-    assert mf["evaluation"]["mean_recirculation_rate"] > 0
+    assert mf.kind == "vdn" and mf.algo == "drmarl" and mf.group_selection == "cb"
+    assert mf.scenario_digest == sc.config.digest()
+    assert mf.extra["shipped"]["reproduce"].startswith("chute-mapper train --algo drmarl --group-selection cb")
+    assert mf.evaluation["mean_recirculation_rate"] > 0
     assert (resolve_model("default", name) / "weights.safetensors").stat().st_size < 200_000
 
 

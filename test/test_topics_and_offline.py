@@ -8,12 +8,12 @@ import yaml
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
-from sim_node import topics as T
 from chute_mapper.bag.bagfile import BagError, BagWriter
-from chute_mapper.mapping.baselines import ReactivePolicy
 from chute_mapper.bag.recorded import bag_qos, read_days
 from chute_mapper.learning.training.loop import reward_scale
 from chute_mapper.learning.training.offline import load_recorded, transitions, week_label
+from chute_mapper.mapping.baselines import ReactivePolicy
+from sim_node import topics as T
 from sim_node.floor import FEATURE_NAMES
 
 
@@ -34,16 +34,24 @@ def record_days(bag, scenario, dates, group=0, seed=0, policy=None):
             now = T.step_time_ns(date, t, cfg.step_minutes)
             w.write(T.FLOOR_STATE, serialize_message(T.state_msg(obs, day)), now)
             a = pol.act(obs)
-            w.write(T.ASSIGNMENT, serialize_message(T.table_msg(T.ASSIGNMENT_FIELDS, {"step": t, "day": day, "new_chutes": a}, cfg.n_destinations)), now)
+            assignment = T.table_msg(T.ASSIGNMENT_FIELDS, {"step": t, "day": day, "new_chutes": a}, cfg.n_destinations)
+            w.write(T.ASSIGNMENT, serialize_message(assignment), now)
             out = floor.step(a)
-            w.write(T.FLOOR_INDUCTION, serialize_message(T.table_msg(T.INDUCTION_FIELDS, {"step": t, "day": day, "arrived": out.arrivals}, cfg.n_destinations)), now)
+            induction = T.table_msg(
+                T.INDUCTION_FIELDS, {"step": t, "day": day, "arrived": out.arrivals}, cfg.n_destinations
+            )
+            w.write(T.FLOOR_INDUCTION, serialize_message(induction), now)
             w.write(T.FLOOR_OUTCOME, serialize_message(T.table_msg(T.OUTCOME_FIELDS, {
                 "step": t, "day": day, "new_chutes": a, "fallback": 0, "inducted": out.inducted, "sorted": out.sorted,
                 "recirculated": out.recirculated, "released": out.released.astype(np.int32)}, cfg.n_destinations)), now)
             obs = floor.observe()
         m = floor.metrics()
-        extra = {"day": day, "date": date.isoformat(), "group": group + 1, "group_label": scenario.groups.labels[group], "seed": seed}
-        w.write(T.DAY_METRICS, serialize_message(T.day_metrics_msg(m, extra, T.step_time_ns(date, cfg.n_steps, cfg.step_minutes), scenario.name)), T.step_time_ns(date, cfg.n_steps, cfg.step_minutes))
+        extra = {
+            "day": day, "date": date.isoformat(), "group": group + 1,
+            "group_label": scenario.groups.labels[group], "seed": seed,
+        }
+        end = T.step_time_ns(date, cfg.n_steps, cfg.step_minutes)
+        w.write(T.DAY_METRICS, serialize_message(T.day_metrics_msg(m, extra, end, scenario.name)), end)
     w.close()
     return bag
 
@@ -101,8 +109,8 @@ def test_recorded_days_come_back_exactly(tmp_path, simplified):
 
 def test_offline_groups_by_week_and_seeds_transitions(tmp_path, large_scale):
     dates = [dt.date(2021, 2, 3), dt.date(2024, 11, 20)]  # a Year-1 day and a Year-4 day
-    bag = record_days(tmp_path / "b", large_scale, dates, group=0)
-    data = load_recorded(tmp_path)
+    record_days(tmp_path / "b", large_scale, dates, group=0)
+    data = load_recorded(tmp_path)  # the bag is found under the directory given
     assert data.scenario.groups.labels == ["Y1 w01-11", "Y4 w43-52"]
     assert week_label(dt.date(2021, 2, 3), large_scale.config) == "Y1 w01-11"
     trs = transitions(data, reward_scale(data.scenario))

@@ -142,13 +142,13 @@ def test_every_algorithm_writes_a_loadable_model(tmp_path, simplified, capsys):
     assert "worst group" in out
     for name in ("marl", "cb", "random", "exhaustive"):
         m = read_manifest(tmp_path / name)
-        assert m["training"]["seed"] == 1 and m["training"]["command"].startswith("chute-mapper train")
-        assert m["code_version"]["package"] and m["scenario"]["name"] == "simplified"
-        assert m["floor"]["observation"] == list(FEATURE_NAMES) and m["floor"]["action_max"] == 1
+        assert m.training.seed == 1 and m.training.command.startswith("chute-mapper train")
+        assert m.extra["code_version"]["package"] and m.scenario_name == "simplified"
+        assert m.floor.observation == tuple(FEATURE_NAMES) and m.floor.action_max == 1
         load_model(tmp_path / name, cfg)
-    exhaustive = read_manifest(tmp_path / "exhaustive")["training"]
-    assert exhaustive["simulated_steps"] == 9 * exhaustive["env_steps"]
-    assert read_manifest(tmp_path / "gm")["members"] == {"0": "group_01", "1": "group_02"}
+    exhaustive = read_manifest(tmp_path / "exhaustive").training
+    assert exhaustive.simulated_steps == 9 * exhaustive.extra["env_steps"]
+    assert read_manifest(tmp_path / "gm").members == {"0": "group_01", "1": "group_02"}
     assert main(["evaluate", "--scenario", "simplified", "--model", str(tmp_path / "random"),
                  "--model", str(tmp_path / "gm"), "--groups", "1,2", "--days", "1", "--out", str(tmp_path / "ev"),
                  "--json"]) == 0
@@ -164,8 +164,8 @@ def test_drmarl_cb_without_a_predictor_trains_the_prerequisites(tmp_path, simpli
     assert main(["train", "--algo", "drmarl", "--group-selection", "cb", "--config", str(cfg_file),
                  "--out", str(tmp_path / "d"), *args]) == 0
     m = read_manifest(tmp_path / "d")
-    assert m["training"]["prerequisite_wall_s"] > 0
-    assert read_manifest(tmp_path / "d" / "prereq_cb")["kind"] == "cb"
+    assert m.training.prerequisite_wall_s > 0
+    assert read_manifest(tmp_path / "d" / "prereq_cb").kind == "cb"
 
 
 def test_bad_train_requests_are_one_line_errors(tmp_path, capsys, simplified):
@@ -226,7 +226,7 @@ def test_algorithms_are_a_table_of_trainers(tmp_path, simplified):
     cfg = _tiny_cfg(simplified, episodes=1)
     job = TrainJob("marl", simplified, cfg, 2, tmp_path / "m", groups=[0], summary_days=0, progress=False)
     run = run_job(job)
-    assert run.manifest["algo"] == "marl" and run.manifest["training_groups"] == [1]
+    assert run.manifest.algo == "marl" and run.manifest.extra["training_groups"] == [1]
     again = train("marl", simplified, cfg, 2, tmp_path / "w", groups=[0], summary_days=0, progress=False)
     assert (run.path / "weights.safetensors").read_bytes() == (again.path / "weights.safetensors").read_bytes()
     with pytest.raises(ConfigError, match="unknown algorithm 'ppo'"):

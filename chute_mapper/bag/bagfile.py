@@ -82,7 +82,8 @@ class BagWriter:
         self.end_ns: int | None = None
         self.closed = False
 
-    def add_topic(self, name: str, type_name: str, qos: dict | None = None, text: str | None = None, type_hash: str | None = None) -> None:
+    def add_topic(self, name: str, type_name: str, qos: dict | None = None, text: str | None = None,
+                  type_hash: str | None = None) -> None:
         if name in self.topics:
             return
         if text is None or type_hash is None:
@@ -104,7 +105,8 @@ class BagWriter:
         if t is None:
             raise BagError(f"{self.path}: topic {topic} was not added before writing")
         log_time_ns = int(log_time_ns)
-        self._w.add_message(t.channel_id, log_time_ns, bytes(data), int(publish_time_ns if publish_time_ns is not None else log_time_ns), sequence=0)
+        publish = publish_time_ns if publish_time_ns is not None else log_time_ns
+        self._w.add_message(t.channel_id, log_time_ns, bytes(data), int(publish), sequence=0)
         t.count += 1
         self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns, log_time_ns)
         self.end_ns = log_time_ns if self.end_ns is None else max(self.end_ns, log_time_ns)
@@ -209,7 +211,8 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
         raise BagError(f"{path}: no such bag directory")
     mf = path / "metadata.yaml"
     if not mf.is_file():
-        raise BagError(f"{path}: metadata.yaml is missing (the recording was not closed; try `chute-mapper bag recover {path}`)")
+        raise BagError(f"{path}: metadata.yaml is missing "
+                       f"(the recording was not closed; try `chute-mapper bag recover {path}`)")
     try:
         data = yaml.safe_load(mf.read_text())
         info = data["rosbag2_bagfile_information"]
@@ -237,7 +240,8 @@ def info(path: str | Path) -> BagInfo:
         schema = summary.schemas.get(ch.schema_id)
         topics.append(TopicInfo(ch.topic, schema.name if schema else "?", int(counts.get(cid, 0))))
     st = summary.statistics
-    return BagInfo(path, sorted(topics, key=lambda t: t.name), int(st.message_start_time), int(st.message_end_time), int(st.message_count), meta.get("custom_data") or {})
+    return BagInfo(path, sorted(topics, key=lambda t: t.name), int(st.message_start_time), int(st.message_end_time),
+                   int(st.message_count), meta.get("custom_data") or {})
 
 
 def messages(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[tuple[str, str, int, Any]]:
@@ -259,7 +263,8 @@ def messages(path: str | Path, topics: Iterable[str] | None = None) -> Iterator[
             try:
                 msg = reader.deserialize(raw, conn.msgtype)
             except Exception as exc:  # noqa: BLE001
-                raise BagError(f"{path}: a {conn.msgtype} message on {conn.topic} at {t} does not decode ({exc})") from None
+                where = f"a {conn.msgtype} message on {conn.topic} at {t}"
+                raise BagError(f"{path}: {where} does not decode ({exc})") from None
             yield conn.topic, conn.msgtype, t, msg
     finally:
         reader.close()

@@ -15,10 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from sim_node.config import ScenarioConfig
-
-from sim_node import topics as T
 from chute_mapper.bag.bagfile import BagError, messages, qos_profile
+from sim_node import topics as T
+from sim_node.config import ScenarioConfig
 
 
 def bag_qos(topic: str) -> dict:
@@ -55,7 +54,8 @@ def read_days(bag: str | Path) -> list[RecordedDay]:
     assign: dict[int, dict[int, np.ndarray]] = defaultdict(dict)
     metrics: dict[int, dict] = {}
     try:
-        for topic, _, _, msg in messages(bag, [T.FLOOR_INFO, T.FLOOR_INDUCTION, T.FLOOR_OUTCOME, T.FLOOR_STATE, T.ASSIGNMENT, T.DAY_METRICS]):
+        wanted = [T.FLOOR_INFO, T.FLOOR_INDUCTION, T.FLOOR_OUTCOME, T.FLOOR_STATE, T.ASSIGNMENT, T.DAY_METRICS]
+        for topic, _, _, msg in messages(bag, wanted):
             if topic == T.FLOOR_INFO:
                 info = info or T.parse_floor_info(msg.data)
                 continue
@@ -89,7 +89,8 @@ def read_days(bag: str | Path) -> list[RecordedDay]:
             raise BagError(f"{bag}: day {day} has arrivals shaped {arrivals.shape}, the floor is {(n_steps, D)}")
         m = metrics[day]
         days.append(RecordedDay(
-            bag=bag, day=day, date=dt.date.fromisoformat(str(m["date"])), group=int(m["group"]) if "group" in m else None,
+            bag=bag, day=day, date=dt.date.fromisoformat(str(m["date"])),
+            group=int(m["group"]) if "group" in m else None,
             scenario=scenario, arrivals=arrivals,
             applied=np.stack([out[t]["new_chutes"] for t in range(n_steps)]).astype(np.int64),
             fallback=np.array([bool(out[t]["fallback"][0]) for t in range(n_steps)]),

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from chute_mapper.learning.manifest import Manifest
 from chute_mapper.learning.model_io import LoadedModel, load_group_specific, load_model, read_manifest
 from chute_mapper.learning.qnet import SharedQNet, q_values
 from chute_mapper.mapping.allocation import allocate
@@ -32,12 +33,12 @@ class VDNPolicy(Policy):
         self.cfg = cfg
         self.solver = solver
         self.name = name
-        self.manifest: dict | None = None  # set when loaded from a model directory
+        self.manifest: Manifest | None = None  # set when loaded from a model directory
 
     @staticmethod
     def load(path: str | Path, cfg: FloorConfig, solver: str = "dp") -> "VDNPolicy":
         m: LoadedModel = load_model(path, cfg, kind="vdn")
-        policy = VDNPolicy(m.net, cfg, solver, name=m.manifest.get("name", Path(path).name))
+        policy = VDNPolicy(m.net, cfg, solver, name=m.manifest.name)
         policy.manifest = m.manifest
         return policy
 
@@ -67,7 +68,7 @@ class GroupSpecificPolicy(Policy):
     def load(path: str | Path, cfg: FloorConfig, solver: str = "dp") -> "GroupSpecificPolicy":
         manifest, loaded = load_group_specific(path, cfg)
         members = {g: VDNPolicy(m.net, cfg, solver, name=f"group {g + 1}") for g, m in loaded.items()}
-        return GroupSpecificPolicy(members, name=manifest.get("name", "group-specific"))
+        return GroupSpecificPolicy(members, name=manifest.name)
 
     def reset(self, seed, group=None) -> None:
         if group is None or group not in self.members:
@@ -84,7 +85,7 @@ class GroupSpecificPolicy(Policy):
 
 def load_policy(path: str | Path, cfg: FloorConfig, solver: str = "dp") -> Policy:
     """A VDN model directory or a directory of group-specific models."""
-    kind = read_manifest(path)["kind"]
+    kind = read_manifest(path).kind
     if kind == "group-specific":
         return GroupSpecificPolicy.load(path, cfg, solver)
     return VDNPolicy.load(path, cfg, solver)

@@ -21,19 +21,12 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from chute_mapper import __version__
-from chute_mapper.learning.qnet import BanditNet, NetShape, SharedQNet
+from chute_mapper.learning.manifest import FORMAT, FloorSignature, Manifest, ModelError
+from chute_mapper.learning.qnet import BanditNet, SharedQNet
 from sim_node.config import FloorConfig
-from sim_node.errors import InputError
-from sim_node.floor import FEATURE_NAMES
 
-FORMAT = "chute_mapper.model/1"
 WEIGHTS = "weights.safetensors"
 MANIFEST = "manifest.json"
-KINDS = ("vdn", "cb", "group-specific")
-
-
-class ModelError(InputError):
-    """A model directory is missing, damaged, or does not fit the floor; the message says which and why."""
 
 
 def code_version() -> dict[str, Any]:
@@ -52,15 +45,11 @@ def code_version() -> dict[str, Any]:
 
 
 def floor_signature(cfg: FloorConfig) -> dict[str, Any]:
-    return {
-        "n_agents": cfg.n_destinations,
-        "observation": list(FEATURE_NAMES),
-        "action_min": 0,
-        "action_max": cfg.action_max,
-    }
+    return FloorSignature.of(cfg).to_dict()
 
 
 def _write_manifest(path: Path, full: dict[str, Any]) -> None:
+    Manifest.from_dict(full, str(path / MANIFEST))  # never write a manifest the reader would refuse
     tmp = path / f".{MANIFEST}.tmp"
     tmp.write_text(json.dumps(full, indent=2, sort_keys=False) + "\n")
     os.replace(tmp, path / MANIFEST)
@@ -86,7 +75,7 @@ def save_manifest(path: str | Path, manifest: dict[str, Any]) -> Path:
     return path
 
 
-def read_manifest(path: str | Path) -> dict[str, Any]:
+def read_manifest(path: str | Path) -> Manifest:
     path = Path(path)
     if not path.is_dir():
         raise ModelError(f"model directory {path} does not exist")
@@ -97,30 +86,19 @@ def read_manifest(path: str | Path) -> dict[str, Any]:
         data = json.loads(mf.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ModelError(f"{mf} is not valid JSON ({exc})") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        got = data.get("format") if isinstance(data, dict) else None
-        raise ModelError(f"{mf}: 'format' is {got!r}, expected {FORMAT!r}")
-    if data.get("kind") not in KINDS:
-        raise ModelError(f"{mf}: 'kind' is {data.get('kind')!r}, expected one of {KINDS}")
-    required = ("scenario", "floor", "net") if data["kind"] != "group-specific" else ("scenario", "floor", "members")
-    for key in required:
-        if key not in data:
-            raise ModelError(f"{mf}: field '{key}' is missing")
-    return data
+    return Manifest.from_dict(data, str(mf))
 
 
-def check_fits(manifest: dict[str, Any], cfg: FloorConfig, where: str) -> None:
+def check_fits(manifest: Manifest, cfg: FloorConfig, where: str) -> None:
     """Raise ModelError naming both sides when the model was made for another kind of floor."""
-    have = manifest["floor"]
-    want = floor_signature(cfg)
+    have, want = manifest.floor, FloorSignature.of(cfg)
     problems = []
-    if have.get("n_agents") != want["n_agents"]:
-        problems.append(f"{have.get('n_agents')} agents (destinations), the floor has {want['n_agents']}")
-    if list(have.get("observation", [])) != want["observation"]:
-        problems.append(f"observation layout {have.get('observation')}, the floor gives {want['observation']}")
-    if have.get("action_max") != want["action_max"] or have.get("action_min", 0) != 0:
-        problems.append(f"actions {have.get('action_min', 0)}..{have.get('action_max')}, "
-                        f"the floor allows 0..{want['action_max']}")
+    if have.n_agents != want.n_agents:
+        problems.append(f"{have.n_agents} agents (destinations), the floor has {want.n_agents}")
+    if have.observation != want.observation:
+        problems.append(f"observation layout {list(have.observation)}, the floor gives {list(want.observation)}")
+    if have.action_max != want.action_max or have.action_min != 0:
+        problems.append(f"actions {have.action_min}..{have.action_max}, the floor allows 0..{want.action_max}")
     if problems:
         raise ModelError(f"model {where} does not fit this floor: the model has " + "; ".join(problems))
 
@@ -138,7 +116,7 @@ def _load_weights(path: Path) -> dict[str, torch.Tensor]:
 @dataclass
 class LoadedModel:
     path: Path
-    manifest: dict[str, Any]
+    manifest: Manifest
     net: torch.nn.Module
 
 
@@ -157,10 +135,10 @@ def resolve_model(spec: str | Path, scenario_name: str) -> Path:
     return path
 
 
-def check_kind(manifest: dict[str, Any], kind: str, path: str | Path) -> None:
+def check_kind(manifest: Manifest, kind: str, path: str | Path) -> None:
     """Raise ModelError naming both kinds when the model directory at ``path`` is not a ``kind`` model."""
-    if manifest["kind"] != kind:
-        raise ModelError(f"{path} is a '{manifest['kind']}' model, not {KIND_NAMES.get(kind, kind)}")
+    if manifest.kind != kind:
+        raise ModelError(f"{path} is a '{manifest.kind}' model, not {KIND_NAMES.get(kind, kind)}")
 
 
 def load_model(path: str | Path, cfg: FloorConfig | None = None, kind: str | None = None) -> LoadedModel:
@@ -170,19 +148,15 @@ def load_model(path: str | Path, cfg: FloorConfig | None = None, kind: str | Non
     manifest = read_manifest(path)
     if kind is not None:
         check_kind(manifest, kind, path)
-    if manifest["kind"] == "group-specific":
+    if manifest.kind == "group-specific":
         raise ModelError(f"{path} holds one model per group; load it with load_group_specific")
     if cfg is not None:
         check_fits(manifest, cfg, str(path))
-    try:
-        shape = NetShape.from_dict(manifest["net"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ModelError(f"{path / MANIFEST}: field 'net' is incomplete ({exc})") from None
     net: torch.nn.Module
-    if manifest["kind"] == "vdn":
-        net = SharedQNet(shape)
+    if manifest.kind == "vdn":
+        net = SharedQNet(manifest.net)
     else:
-        net = BanditNet(shape, int(manifest.get("n_groups", 0)) or len(manifest.get("groups", [])))
+        net = BanditNet(manifest.net, manifest.n_groups or len(manifest.groups))
     state = _load_weights(path)
     try:
         net.load_state_dict(state, strict=True)
@@ -194,12 +168,12 @@ def load_model(path: str | Path, cfg: FloorConfig | None = None, kind: str | Non
 
 
 def load_group_specific(path: str | Path,
-                        cfg: FloorConfig | None = None) -> tuple[dict[str, Any], dict[int, LoadedModel]]:
+                        cfg: FloorConfig | None = None) -> tuple[Manifest, dict[int, LoadedModel]]:
     """A directory of one VDN model per group: {group (0-based): model}."""
     path = Path(path)
     manifest = read_manifest(path)
     check_kind(manifest, "group-specific", path)
     members = {}
-    for g_str, sub in manifest["members"].items():
+    for g_str, sub in manifest.members.items():
         members[int(g_str)] = load_model(path / sub, cfg)
     return manifest, members

@@ -13,12 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from chute_mapper.mapping.policy import Policy
 from sim_node.config import FloorConfig
+from sim_node.fallback import reactive_action, take_top_units
 from sim_node.floor import FloorObservation
 from sim_node.induction import InductionDistribution
-
-from chute_mapper.mapping.policy import Policy
-from sim_node.fallback import reactive_action, take_top_units
 
 
 def static_targets(cfg: FloorConfig, forecast: InductionDistribution) -> np.ndarray:

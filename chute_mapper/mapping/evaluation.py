@@ -8,12 +8,13 @@ from typing import Sequence
 
 import numpy as np
 
-from sim_node.floor import DayMetrics, Floor
-
 from chute_mapper.mapping.policy import Policy
 from chute_mapper.mapping.runner import run_day
+from sim_node.floor import DayMetrics, Floor
 
-METRICS = ("recirculation_rate", "throughput", "recirculation_amount", "missed_departure", "chutes_assigned", "total_reward")
+METRICS = ("recirculation_rate", "throughput", "recirculation_amount", "missed_departure", "chutes_assigned",
+           "total_reward")
+LOWER_IS_BETTER = ("recirculation_rate", "recirculation_amount", "missed_departure")
 
 
 @dataclass(frozen=True)
@@ -32,7 +33,8 @@ class GroupResult:
         return out
 
 
-def evaluate(floor: Floor, policy: Policy, groups: Sequence[int], days: int, seeds: Sequence[int], labels: Sequence[str]) -> list[GroupResult]:
+def evaluate(floor: Floor, policy: Policy, groups: Sequence[int], days: int, seeds: Sequence[int],
+             labels: Sequence[str]) -> list[GroupResult]:
     """``groups`` 0-based; every (seed, day) pair is one test day, the same for every policy."""
     out = []
     for g in groups:
@@ -43,8 +45,9 @@ def evaluate(floor: Floor, policy: Policy, groups: Sequence[int], days: int, see
 
 def summarise(results: Sequence[GroupResult], key: str = "recirculation_rate") -> dict[str, float]:
     v = np.array([r.mean(key) for r in results])
-    worst = int(np.argmax(v)) if key in ("recirculation_rate", "recirculation_amount", "missed_departure") else int(np.argmin(v))
-    return {"mean": float(v.mean()), "std": float(v.std()), "worst": float(v[worst]), "worst_group": results[worst].group}
+    worst = int(np.argmax(v)) if key in LOWER_IS_BETTER else int(np.argmin(v))
+    return {"mean": float(v.mean()), "std": float(v.std()), "worst": float(v[worst]),
+            "worst_group": results[worst].group}
 
 
 METRIC_COLUMNS = (

@@ -6,10 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from chute_mapper.mapping.policy import Policy
 from sim_node.floor import DayMetrics, Floor
 from sim_node.seeds import day_seed, policy_seed
-
-from chute_mapper.mapping.policy import Policy
 
 
 def run_day(floor: Floor, policy: Policy, group: int, seed: int, day: int = 0) -> DayMetrics:

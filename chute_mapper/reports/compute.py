@@ -94,7 +94,7 @@ def _evaluate_simplified_seed(sc: Scenario, base: TrainConfig, plan: Plan, paths
         r.metrics[m].append({k: np.mean([x.mean(k) for x in res]) for k in ("throughput", "recirculation_amount")})
         r.walls[m].append(wall_s(p))  # DRMARL with Q_CB: includes its MARL exploration policy and Q_CB
         if m != "MARL (group-specific)":
-            r.sim_steps[m].append(int(read_manifest(p)["training"]["simulated_steps"]))
+            r.sim_steps[m].append(int(read_manifest(p).training.simulated_steps))
     drcb = paths["DRMARL (with Q_CB)"]
     cb_net = load_model(drcb / "prereq_cb", sc.config.floor).net
     marl_net = load_model(paths["MARL"], sc.config.floor).net

@@ -73,19 +73,20 @@ def train_or_reuse(algo: str, scenario: Scenario, cfg: TrainConfig, seed: int, o
 
 def wall_s(path: Path) -> float:
     """A run's training wall time, including the runs it trained first (DRMARL with Q_CB: MARL and Q_CB)."""
-    m = read_manifest(path)["training"]
-    return float(m.get("wall_s", 0.0)) + float(m.get("prerequisite_wall_s", 0.0))
+    t = read_manifest(path).training
+    return t.wall_s + t.prerequisite_wall_s
 
 
 def own_and_prerequisite_s(path: Path) -> tuple[float, float]:
     """A run's own training wall time and that of the runs it trained first, apart."""
-    m = read_manifest(path)["training"]
-    return float(m["wall_s"]), float(m.get("prerequisite_wall_s", 0.0))
+    t = read_manifest(path).training
+    return t.wall_s, t.prerequisite_wall_s
 
 
 def simulated_steps(path: Path):
     """The single-group floor steps a run simulated ('' where its manifest has none)."""
-    return read_manifest(path)["training"].get("simulated_steps", "")
+    steps = read_manifest(path).training.simulated_steps
+    return "" if steps is None else steps
 
 
 def validation_curve(path: Path) -> tuple[list[float], list[float]]:

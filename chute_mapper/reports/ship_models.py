@@ -9,12 +9,12 @@ adds where it was copied from and the one command that trains it again from noth
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import sys
+from dataclasses import replace
 from pathlib import Path
 
-from chute_mapper.learning.model_io import MANIFEST, WEIGHTS, load_model, read_manifest
+from chute_mapper.learning.model_io import WEIGHTS, load_model, read_manifest, save_manifest
 from chute_mapper.learning.training.train import summary
 from sim_node.scenario import Scenario
 
@@ -27,17 +27,16 @@ def ship(runs: Path, scenario: str, seed: int = 0) -> Path:
     dst = PACKAGE_MODELS / scenario
     dst.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(src / WEIGHTS, dst / WEIGHTS)
-    if "evaluation" not in manifest:  # the report trains without one; the shipped model carries it
+    if manifest.evaluation is None:  # the report trains without one; the shipped model carries it
         sc = Scenario.load(scenario)
-        manifest["evaluation"] = summary(sc, load_model(src, sc.config.floor).net, days=2)
-    cfg = manifest["training"]["config"]
-    manifest["shipped"] = {
+        manifest = replace(manifest, evaluation=summary(sc, load_model(src, sc.config.floor).net, days=2))
+    shipped = {
         "copied_from": str(src),
         "reproduce": f"chute-mapper train --algo drmarl --group-selection cb --scenario {scenario} --seed {seed} "
-                     f"--episodes {cfg['episodes']} --out DIR",
+                     f"--episodes {manifest.training.config['episodes']} --out DIR",
         "note": "the command trains the MARL exploration policy and Q_CB first (Algorithms 1 and 2), as the report did",
     }
-    (dst / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
+    save_manifest(dst, replace(manifest, extra={**manifest.extra, "shipped": shipped}).to_dict())
     return dst
 
 

@@ -63,14 +63,14 @@ class MapperNode(Node):
             return
         self.policy = policy
         manifest = policy.manifest
-        mdigest = manifest.get("scenario", {}).get("digest")
+        mdigest = manifest.scenario_digest
         if mdigest and mdigest != scenario.digest():
             self.get_logger().warning(
-                f"model {path} was trained on scenario '{manifest['scenario'].get('name')}' digest {mdigest}; "
+                f"model {path} was trained on scenario '{manifest.scenario_name}' digest {mdigest}; "
                 f"this floor is '{scenario.name}' digest {scenario.digest()} (same shape, other parameters)"
             )
-        summary = {"model": str(path), "name": manifest.get("name"), "algo": manifest.get("algo"),
-                   "group_selection": manifest.get("group_selection"), "solver": self.p["solver"],
+        summary = {"model": str(path), "name": manifest.name, "algo": manifest.algo,
+                   "group_selection": manifest.group_selection, "solver": self.p["solver"],
                    "scenario": scenario.name}
         self.pub_info.publish(String(data=yaml.safe_dump(summary, sort_keys=False)))
         self.get_logger().info(f"serving {path} ({summary['name']}) on '{scenario.name}' "

@@ -18,9 +18,9 @@ from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
-from sim_node import topics as T
 from chute_mapper.bag.bagfile import BagError, BagWriter
 from chute_mapper.bag.recorded import bag_qos
+from sim_node import topics as T
 from sim_node.node_runtime import node_process, run_main
 
 PARAMS = {"output": "", "topics": list(T.RECORDED), "flush_period_s": 1.0}
@@ -67,7 +67,8 @@ class RecorderNode(Node):
         for tp, d in self.pending:
             self.writer.write(tp, d, 0)
         self.pending.clear()
-        return self.writer.close({"recorded_by": "chute_mapper recorder", "closed_at": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")})
+        closed = dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
+        return self.writer.close({"recorded_by": "chute_mapper recorder", "closed_at": closed})
 
 
 def main(args=None) -> int:

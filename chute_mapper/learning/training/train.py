@@ -22,11 +22,13 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from chute_mapper.learning.learned_policy import VDNPolicy
+from chute_mapper.learning.manifest import Manifest
 from chute_mapper.learning.model_io import (
     ModelError,
     code_version,
     floor_signature,
     load_model,
+    read_manifest,
     save_manifest,
     save_model,
 )
@@ -105,7 +107,7 @@ class TrainJob:
 @dataclass
 class TrainRun:
     path: Path
-    manifest: dict
+    manifest: Manifest
 
 
 def _base_manifest(job: TrainJob, kind: str, name: str, cfg: TrainConfig | None = None) -> dict:
@@ -166,7 +168,7 @@ def _vdn_run(job: TrainJob, selector: GroupSelector, name: str, extra: dict | No
     if job.summary_days:
         manifest["evaluation"] = summary(job.scenario, res.net, job.summary_days)
     save_model(out, res.net, manifest)
-    return TrainRun(out, manifest)
+    return TrainRun(out, read_manifest(out))
 
 
 def train_marl(job: TrainJob) -> TrainRun:
@@ -186,12 +188,12 @@ def train_group_marl(job: TrainJob) -> TrainRun:
                          seed_transitions=own)
         run = _vdn_run(member, EpisodeGroups([g]), f"marl-group-{g + 1}", job.extra_manifest)
         members[str(g)] = sub
-        total += run.manifest["training"]["wall_s"]
+        total += run.manifest.training.wall_s
     manifest = _base_manifest(job, "group-specific", "group-specific")
     manifest["members"] = members
     manifest["training"].update({"episodes_per_group": job.cfg.episodes, "wall_s": round(total, 3)})
     save_manifest(out, manifest)
-    return TrainRun(out, manifest)
+    return TrainRun(out, read_manifest(out))
 
 
 def train_cb_job(job: TrainJob) -> TrainRun:
@@ -205,7 +207,7 @@ def train_cb_job(job: TrainJob) -> TrainRun:
                            summary_days=0, seed_transitions=None, extra_manifest=None)
         run = _vdn_run(marl_job, EpisodeGroups(job.all_groups), "marl")
         marl_model = run.path
-        prereq["marl_wall_s"] = run.manifest["training"]["wall_s"]
+        prereq["marl_wall_s"] = run.manifest.training.wall_s
     marl = load_model(marl_model, scenario.config.floor, kind="vdn")
     res = train_cb(scenario, cfg, marl.net, job.seed, curves_csv=out / "cb_curves.csv", progress=job.progress)
     ev = evaluate_cb(scenario, cfg, res.net, marl.net, days=max(1, job.summary_days), seed=TEST_SEED)
@@ -218,7 +220,7 @@ def train_cb_job(job: TrainJob) -> TrainRun:
                                  "env_steps": res.env_steps, **prereq})
     manifest["evaluation"] = ev.to_dict()
     save_model(out, res.net, manifest)
-    return TrainRun(out, manifest)
+    return TrainRun(out, read_manifest(out))
 
 
 def train_drmarl(job: TrainJob) -> TrainRun:
@@ -236,11 +238,11 @@ def train_drmarl(job: TrainJob) -> TrainRun:
                               command=job.command, summary_days=job.summary_days, progress=job.progress)
             cb_run = run_job(cb_job)
             cb_model = cb_run.path
-            t = cb_run.manifest["training"]
-            extra["prerequisite_wall_s"] = round(t["wall_s"] + t.get("marl_wall_s", 0.0), 3)
+            t = cb_run.manifest.training
+            extra["prerequisite_wall_s"] = round(t.wall_s + t.extra.get("marl_wall_s", 0.0), 3)
         cb = load_model(cb_model, scenario.config.floor, kind="cb")
-        if cb.manifest.get("n_groups") != G:
-            raise ModelError(f"{cb_model} predicts {cb.manifest.get('n_groups')} groups, "
+        if cb.manifest.n_groups != G:
+            raise ModelError(f"{cb_model} predicts {cb.manifest.n_groups} groups, "
                              f"scenario '{scenario.name}' has {G}")
         extra["cb_model"] = str(Path(cb_model))
         selector = BanditGroups(cb.net)
