@@ -44,13 +44,16 @@ bench: $(STAMP)
 	$(PY) bench/allocation.py
 	$(PY) bench/training.py
 	$(PY) bench/ros_latency.py
+	$(PY) bench/sweep.py
 
 # docs/results.md and its plots: trains every method (hours; finished runs under runs/report are reused)
+# the training runs are Ray tasks on a local cluster, started inside a private network namespace (loopback only)
+# where this machine allows one (launch_scripts/private_netns.py says which); RAY_ADDRESS=HOST:PORT joins a cluster
 report: $(STAMP)
-	$(PY) -m chute_mapper.reports.results --runs runs/report --out docs
+	$(PY) launch_scripts/private_netns.py -- $(PY) -m chute_mapper.reports.results --runs runs/report --out docs
 
 ablation: $(STAMP)
-	$(PY) -m chute_mapper.reports.ablation --runs runs/ablation --out docs
+	$(PY) launch_scripts/private_netns.py -- $(PY) -m chute_mapper.reports.ablation --runs runs/ablation --out docs
 
 # copy the report's DRMARL (Q_CB) models into the package (what the mapper serves as 'default')
 models: $(STAMP)

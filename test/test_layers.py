@@ -1,7 +1,8 @@
 """The layers' dependencies point one way (README, "Layout"); these tests fail on the first import that breaks it.
 
-sim_node (simulator, topic contract, its node) <- chute_mapper.mapping <- chute_mapper.bag <- chute_mapper.learning
-<- chute_mapper.ros, reports <- cli. Only learning/ imports torch; only the node modules import rclpy.
+sim_node (simulator, topic contract, its node) <- chute_mapper.mapping <- chute_mapper.bag
+<- chute_mapper.learning <- chute_mapper.sweep <- chute_mapper.ros, reports <- cli.
+Only learning/ imports torch; only the node modules import rclpy.
 """
 
 import ast
@@ -12,7 +13,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-LAYERS = ["mapping", "bag", "learning", "ros", "reports", "cli"]  # each may import only those before it
+LAYERS = ["mapping", "bag", "learning", "sweep", "ros", "reports", "cli"]  # each may import only those before it
 RCLPY_MODULES = {"sim_node/node.py", "sim_node/node_runtime.py", "chute_mapper/ros/mapper_node.py",
                  "chute_mapper/ros/recorder_node.py"}
 

@@ -19,7 +19,8 @@ from chute_mapper.learning.learned_policy import load_policy
 from chute_mapper.learning.training.config import TrainConfig, default_train_config
 from chute_mapper.mapping.baselines import ForecastStaticPolicy, ReactivePolicy
 from chute_mapper.mapping.evaluation import evaluate, summarise
-from chute_mapper.reports.runs import is_complete, train_run
+from chute_mapper.reports.runs import RunSet
+from chute_mapper.sweep.engine import SweepError, add_engine_arguments
 from sim_node.scenario import Scenario
 
 COMMAND = ".venv/bin/python -m chute_mapper.reports.ablation --runs runs/ablation --out docs"
@@ -28,11 +29,9 @@ LARGE_SETTINGS = (("per_agent", "q_noise"), ("joint", "q_noise"), ("per_agent", 
                   ("per_agent", "uniform_joint"))
 
 
-def _run(algo: str, sc: Scenario, cfg: TrainConfig, out: Path, groups, seed: int = 0) -> Path:
-    """The run at ``out``, trained first unless it is already finished."""
-    if not is_complete(out):
-        train_run(algo, sc, cfg, seed, out, groups=groups, command=f"(ablation) {algo}", summary_days=0)
-    return out
+def _run(runs: RunSet, sc: Scenario, cfg: TrainConfig, out: Path, groups) -> Path:
+    """MARL (seed 0) on ``groups``: listed while ``runs`` collects, read back after the sweep."""
+    return runs("marl", sc, cfg, 0, out, groups=groups, command="(ablation) marl")
 
 
 @dataclass
@@ -56,10 +55,22 @@ class LargeAblation:
     settings: dict[tuple[str, str], dict]  # (td, exploration) -> ``summarise`` of the trained policy
 
 
-def measure_simplified(runs: Path, days: int) -> SimplifiedAblation:
-    """Train each TD target on groups 1 and 9 alone and on all groups, and test them."""
+def simplified_runs(runs: RunSet) -> dict[tuple[str, str], Path]:
+    """(td, groups 'group1' / 'group9' / 'all') -> its run: each TD target on groups 1 and 9 alone and on all."""
+    sc, base = Scenario.load("simplified"), default_train_config("simplified")
+    out = {}
+    for td in SIMPLIFIED_TDS:
+        cfg = base.with_overrides(td=td, double_q=(td == "joint"))
+        for name, groups in (("group1", [0]), ("group9", [8]), ("all", list(range(9)))):
+            out[td, name] = _run(runs, sc, cfg, runs.root / "simplified" / f"{td}_{name}", groups)
+    return out
+
+
+def measure_simplified(runs: RunSet, days: int) -> SimplifiedAblation:
+    """Test each TD target's runs (finished) and the static plans from each group's own forecast."""
     sc = Scenario.load("simplified")
     base = default_train_config("simplified")
+    paths = simplified_runs(runs)
     floor = sc.floor()
     own = ForecastStaticPolicy(sc.config.floor, sc.groups, sc.years(), "group")
     opt = {g: evaluate(floor, own, [g], days, [0], sc.groups.labels)[0].mean("recirculation_rate") for g in (0, 8)}
@@ -69,14 +80,8 @@ def measure_simplified(runs: Path, days: int) -> SimplifiedAblation:
 
     alone, all_groups = {}, {}
     for td in SIMPLIFIED_TDS:
-        cfg = base.with_overrides(td=td, double_q=(td == "joint"))
-        cells = []
-        for g in (0, 8):
-            p = _run("marl", sc, cfg, runs / "simplified" / f"{td}_group{g + 1}", [g])
-            cells.append(100 * test(p, [g])[0].mean("recirculation_rate"))
-        alone[td] = (cells[0], cells[1])
-        p = _run("marl", sc, cfg, runs / "simplified" / f"{td}_all", list(range(9)))
-        all_groups[td] = summarise(test(p, list(range(9))))
+        alone[td] = tuple(100 * test(paths[td, f"group{g + 1}"], [g])[0].mean("recirculation_rate") for g in (0, 8))
+        all_groups[td] = summarise(test(paths[td, "all"], list(range(9))))
     return SimplifiedAblation(base.episodes, days, alone, all_groups, opt)
 
 
@@ -99,17 +104,24 @@ def simplified_markdown(a: SimplifiedAblation) -> list[str]:
     return L
 
 
-def measure_large(runs: Path, days: int, episodes: int) -> LargeAblation:
-    """Train MARL on Year 4 with each TD target and exploration, and test it and the reactive rule there."""
+def large_runs(runs: RunSet, episodes: int) -> dict[tuple[str, str], Path]:
+    """(td, exploration) -> MARL trained on Year 4 with them."""
     sc = Scenario.load("large_scale")
     base = default_train_config("large_scale").with_overrides(episodes=episodes)
+    y4 = [g for g, y in enumerate(sc.years()) if y == 4]
+    return {(td, expl): _run(runs, sc, base.with_overrides(td=td, exploration=expl),
+                             runs.root / "large_scale" / f"{td}_{expl}", y4)
+            for td, expl in LARGE_SETTINGS}
+
+
+def measure_large(runs: RunSet, days: int, episodes: int) -> LargeAblation:
+    """Test each (td, exploration) run (finished) and the reactive rule on the Year-4 groups."""
+    sc = Scenario.load("large_scale")
     floor = sc.floor()
     y4 = [g for g, y in enumerate(sc.years()) if y == 4]
     reactive = summarise(evaluate(floor, ReactivePolicy(sc.config.floor), y4, days, [0], sc.groups.labels))
     settings = {}
-    for td, expl in LARGE_SETTINGS:
-        cfg = base.with_overrides(td=td, exploration=expl)
-        p = _run("marl", sc, cfg, runs / "large_scale" / f"{td}_{expl}", y4)
+    for (td, expl), p in large_runs(runs, episodes).items():
         pol = load_policy(p, sc.config.floor)
         settings[td, expl] = summarise(evaluate(floor, pol, y4, days, [0], sc.groups.labels))
     return LargeAblation(episodes, days, reactive, settings)
@@ -138,8 +150,17 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="docs")
     p.add_argument("--days", type=int, default=3)
     p.add_argument("--large-episodes", type=int, default=100)
+    add_engine_arguments(p)
     args = p.parse_args(argv)
-    runs, out = Path(args.runs), Path(args.out)
+    out = Path(args.out)
+    runs = RunSet(Path(args.runs))
+    simplified_runs(runs)
+    large_runs(runs, args.large_episodes)
+    try:
+        runs.sweep("serial" if args.serial else "ray", args.ray_address, retrain=False, num_cpus=args.ray_cpus)
+    except SweepError as exc:
+        print(f"ablation: error: {exc}", file=sys.stderr)
+        return 1
     body = simplified_markdown(measure_simplified(runs, args.days))
     body += large_markdown(measure_large(runs, args.days, args.large_episodes))
     head = [

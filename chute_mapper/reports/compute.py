@@ -16,11 +16,10 @@ from chute_mapper.mapping.baselines import ForecastStaticPolicy, ReactivePolicy
 from chute_mapper.mapping.evaluation import GroupResult, evaluate
 from chute_mapper.reports.plan import Plan
 from chute_mapper.reports.runs import (
-    BuildLog,
+    RunSet,
     cb_training_curve,
     own_and_prerequisite_s,
     simulated_steps,
-    train_or_reuse,
     validation_curve,
     wall_s,
 )
@@ -66,20 +65,19 @@ class SimplifiedResults:
     cb_curve: Curve  # the first seed's Q_CB training error by episode
 
 
-def _train_simplified_seed(sc: Scenario, base: TrainConfig, seed: int, d: Path, retrain: bool,
-                           log: BuildLog) -> dict[str, Path]:
+def _train_simplified_seed(sc: Scenario, base: TrainConfig, seed: int, d: Path, runs: RunSet) -> dict[str, Path]:
     """One seed's runs by method; DRMARL with Q_CB trains first."""
     # DRMARL with Q_CB trains its own prerequisites (MARL on all groups, then Q_CB), exactly as
     # `chute-mapper train --algo drmarl --group-selection cb` does; that MARL policy is the MARL row
-    drcb = train_or_reuse("drmarl", sc, base, seed, d / "drmarl_cb", retrain, log, group_selection="cb")
+    drcb = runs("drmarl", sc, base, seed, d / "drmarl_cb", group_selection="cb")
     return {
         "MARL": drcb / "prereq_cb" / "marl",
-        "DRMARL (random)": train_or_reuse("drmarl", sc, base, seed, d / "drmarl_random", retrain, log,
+        "DRMARL (random)": runs("drmarl", sc, base, seed, d / "drmarl_random",
                                           group_selection="random"),
         "DRMARL (with Q_CB)": drcb,
-        "DRMARL (exhaustive)": train_or_reuse("drmarl", sc, base, seed, d / "drmarl_exhaustive", retrain, log,
+        "DRMARL (exhaustive)": runs("drmarl", sc, base, seed, d / "drmarl_exhaustive",
                                               group_selection="exhaustive"),
-        "MARL (group-specific)": train_or_reuse("group-marl", sc, base, seed, d / "group_specific", retrain, log),
+        "MARL (group-specific)": runs("group-marl", sc, base, seed, d / "group_specific"),
     }
 
 
@@ -116,20 +114,29 @@ def _simplified_baselines(sc: Scenario, plan: Plan) -> dict[str, list[GroupResul
             for n, p in baselines.items()}
 
 
-def compute_simplified(plan: Plan, runs: Path, retrain: bool, log: BuildLog) -> SimplifiedResults:
-    """Train (or reuse) every method for every seed of the plan, and test them and the baselines."""
-    sc = Scenario.load("simplified")
-    base = (default_train_config("simplified").with_overrides(episodes=plan.simplified_episodes)
+def _simplified_config(plan: Plan) -> TrainConfig:
+    return (default_train_config("simplified").with_overrides(episodes=plan.simplified_episodes)
             .with_cb(episodes=plan.simplified_cb_episodes))
+
+
+def simplified_paths(plan: Plan, runs: RunSet) -> dict[int, dict[str, Path]]:
+    """Every seed's runs by method (while ``runs`` collects, this only lists them)."""
+    sc, base = Scenario.load("simplified"), _simplified_config(plan)
+    return {seed: _train_simplified_seed(sc, base, seed, runs.root / "simplified" / f"seed_{seed}", runs)
+            for seed in plan.simplified_seeds}
+
+
+def compute_simplified(plan: Plan, runs: RunSet) -> SimplifiedResults:
+    """Test every method of every seed of the plan (its runs finished) and the baselines."""
+    sc, base = Scenario.load("simplified"), _simplified_config(plan)
     def by_method() -> dict:
         return {m: [] for m in SIMPLIFIED_METHODS}
 
     r = SimplifiedResults(plan, list(sc.groups.labels), per_seed=by_method(), metrics=by_method(), walls=by_method(),
                           sim_steps=by_method(), cb_evals=[], cb_evals_own=[], split=[], baselines={}, curves={},
                           cb_curve=([], []))
-    root = runs / "simplified"
-    for seed in plan.simplified_seeds:
-        paths = _train_simplified_seed(sc, base, seed, root / f"seed_{seed}", retrain, log)
+    root = runs.root / "simplified"
+    for paths in simplified_paths(plan, runs).values():
         _evaluate_simplified_seed(sc, base, plan, paths, r)
     r.baselines = _simplified_baselines(sc, plan)
     first = root / f"seed_{plan.simplified_seeds[0]}"
@@ -164,18 +171,18 @@ class LargeResults:
     curves: dict[str, Curve]  # validation curves, by method
 
 
-def _train_large(sc: Scenario, cfg: TrainConfig, seed: int, gs_groups: list[int], d: Path, retrain: bool,
-                 log: BuildLog) -> tuple[dict[str, Path], Path]:
+def _train_large(sc: Scenario, cfg: TrainConfig, seed: int, gs_groups: list[int], d: Path,
+                 runs: RunSet) -> tuple[dict[str, Path], Path]:
     """The runs by method (in the report's row order) and the group-specific run."""
     years = sc.years()
     y4 = [g for g in range(len(sc.groups)) if years[g] == 4]
-    paths = {"MARL (Year 4)": train_or_reuse("marl", sc, cfg, seed, d / "marl_year4", retrain, log, groups=y4)}
-    paths["DRMARL (with Q_CB)"] = train_or_reuse("drmarl", sc, cfg, seed, d / "drmarl_cb", retrain, log,
+    paths = {"MARL (Year 4)": runs("marl", sc, cfg, seed, d / "marl_year4", groups=y4)}
+    paths["DRMARL (with Q_CB)"] = runs("drmarl", sc, cfg, seed, d / "drmarl_cb",
                                                  group_selection="cb")
     paths["MARL (all groups)"] = paths["DRMARL (with Q_CB)"] / "prereq_cb" / "marl"
     for name, sel in (("DRMARL (random)", "random"), ("DRMARL (exhaustive)", "exhaustive")):
-        paths[name] = train_or_reuse("drmarl", sc, cfg, seed, d / f"drmarl_{sel}", retrain, log, group_selection=sel)
-    gs_path = train_or_reuse("group-marl", sc, cfg, seed, d / "group_specific", retrain, log, groups=gs_groups)
+        paths[name] = runs("drmarl", sc, cfg, seed, d / f"drmarl_{sel}", group_selection=sel)
+    gs_path = runs("group-marl", sc, cfg, seed, d / "group_specific", groups=gs_groups)
     return paths, gs_path
 
 
@@ -228,14 +235,24 @@ def _judge_cb(sc: Scenario, cfg: TrainConfig, plan: Plan, paths: dict[str, Path]
     return cbe, evaluate_cb(sc, cfg, cb_net, own_net, plan.cb_eval_days, seed=0, value_net=marl_net)
 
 
-def compute_large(plan: Plan, runs: Path, retrain: bool, log: BuildLog) -> LargeResults:
-    """Train (or reuse) every method on the plan's first seed, and test them and the baselines."""
-    sc = Scenario.load("large_scale")
-    cfg = (default_train_config("large_scale").with_overrides(episodes=plan.large_episodes)
-           .with_cb(episodes=plan.large_cb_episodes))
+def _large_config(plan: Plan) -> TrainConfig:
+    return (default_train_config("large_scale").with_overrides(episodes=plan.large_episodes)
+            .with_cb(episodes=plan.large_cb_episodes))
+
+
+def large_paths(plan: Plan, runs: RunSet) -> tuple[dict[str, Path], Path]:
+    """The first seed's runs by method and its group-specific run (while ``runs`` collects, only listed)."""
+    sc, seed = Scenario.load("large_scale"), plan.large_seeds[0]
+    gs_groups = [g - 1 for g in plan.large_group_specific_groups]
+    return _train_large(sc, _large_config(plan), seed, gs_groups, runs.root / "large_scale" / f"seed_{seed}", runs)
+
+
+def compute_large(plan: Plan, runs: RunSet) -> LargeResults:
+    """Test every method of the plan's first seed (its runs finished) and the baselines."""
+    sc, cfg = Scenario.load("large_scale"), _large_config(plan)
     seed, years = plan.large_seeds[0], sc.years()
     gs_groups = [g - 1 for g in plan.large_group_specific_groups]
-    paths, gs_path = _train_large(sc, cfg, seed, gs_groups, runs / "large_scale" / f"seed_{seed}", retrain, log)
+    paths, gs_path = large_paths(plan, runs)
     res, gs_res = _evaluate_large(sc, plan, paths, gs_path, gs_groups)
     rel, gs_rel, degr = _relative_numbers(res, gs_res, gs_groups, years)
     outside, ores = _outside_set(sc, plan, paths)

@@ -2,8 +2,10 @@
 
 Rebuild everything (trains every method; hours on a 2-core machine):
     .venv/bin/python -m chute_mapper.reports.results --runs runs/report --out docs
-Training runs are kept under --runs and reused when their model directory is complete, so an interrupted
-build continues where it stopped (--retrain forces new ones). --plan quick is a small end-to-end run.
+The training runs are one sweep: Ray tasks on a local cluster with every CPU (--serial: one after the other
+here; --ray-address HOST:PORT: an existing cluster). They are kept under --runs and reused when their model
+directory is complete, so an interrupted build continues where it stopped (--retrain forces new ones).
+--plan quick is a small end-to-end run.
 """
 
 from __future__ import annotations
@@ -14,11 +16,12 @@ import sys
 import time
 from pathlib import Path
 
-from chute_mapper.reports.compute import compute_large, compute_simplified
+from chute_mapper.reports.compute import compute_large, compute_simplified, large_paths, simplified_paths
 from chute_mapper.reports.plan import PLANS, Plan
 from chute_mapper.reports.render_large import large_markdown
 from chute_mapper.reports.render_simplified import simplified_markdown
-from chute_mapper.reports.runs import BuildLog
+from chute_mapper.reports.runs import BuildLog, RunSet
+from chute_mapper.sweep.engine import SweepError, add_engine_arguments
 
 COMMAND = ".venv/bin/python -m chute_mapper.reports.results --runs runs/report --out docs"
 
@@ -41,18 +44,26 @@ def _head(plan: Plan, only: str | None, minutes: float, log: BuildLog) -> list[s
     ]
 
 
-def build(plan: Plan, runs: Path, out: Path, retrain: bool, only: str | None = None) -> Path:
-    """Train (or reuse) and evaluate what ``plan`` asks for, and write the document and its figures to ``out``."""
+def build(plan: Plan, runs: Path, out: Path, retrain: bool, only: str | None = None, engine: str = "serial",
+          address: str | None = None, num_cpus: int | None = None) -> Path:
+    """Train (or reuse) and evaluate what ``plan`` asks for, and write the document and its figures to ``out``.
+
+    The training runs go through one sweep (``engine``: serial, or ray on a local cluster or at ``address``)."""
     out.mkdir(parents=True, exist_ok=True)
     runs.mkdir(parents=True, exist_ok=True)
     log = BuildLog(runs / "report.log")
 
     t0 = time.time()
+    runset = RunSet(runs, log)
+    floors = [f for f in ("simplified", "large_scale") if only in (None, f)]
+    for floor in floors:
+        (simplified_paths if floor == "simplified" else large_paths)(plan, runset)
+    runset.sweep(engine, address, retrain, num_cpus)
     body = []
-    if only in (None, "simplified"):
-        body += simplified_markdown(compute_simplified(plan, runs, retrain, log), out)
-    if only in (None, "large_scale"):
-        body += large_markdown(compute_large(plan, runs, retrain, log), out)
+    if "simplified" in floors:
+        body += simplified_markdown(compute_simplified(plan, runset), out)
+    if "large_scale" in floors:
+        body += large_markdown(compute_large(plan, runset), out)
     head = _head(plan, only, (time.time() - t0) / 60, log)
     # a partial build never overwrites the full document
     name = "results" + ("" if plan.name == "full" else f"_{plan.name}") + (f"_{only}" if only else "") + ".md"
@@ -69,8 +80,15 @@ def main(argv=None) -> int:
     p.add_argument("--plan", default="full", choices=sorted(PLANS))
     p.add_argument("--only", choices=("simplified", "large_scale"), help="one floor, written to results_<floor>.md")
     p.add_argument("--retrain", action="store_true")
+    add_engine_arguments(p)
     args = p.parse_args(argv)
-    build(PLANS[args.plan], Path(args.runs), Path(args.out), args.retrain, args.only)
+    engine = "serial" if args.serial else "ray"
+    try:
+        build(PLANS[args.plan], Path(args.runs), Path(args.out), args.retrain, args.only, engine, args.ray_address,
+              args.ray_cpus)
+    except SweepError as exc:
+        print(f"results: error: {exc}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -1,24 +1,17 @@
-"""The training runs the reports keep under --runs: the reports' one call into the trainer, the reuse of
-finished runs (so an interrupted build continues), and what a finished run recorded."""
+"""The training runs the reports keep under --runs: listed as one sweep (so they run in parallel, and an
+interrupted build continues where it stopped), and what a finished run recorded."""
 
 from __future__ import annotations
 
 import csv
 import datetime as dt
-import time
 from pathlib import Path
 
 from chute_mapper.learning.model_io import read_manifest
 from chute_mapper.learning.training.config import TrainConfig
-from chute_mapper.learning.training.train import train
+from chute_mapper.sweep.engine import check, run_plan
+from chute_mapper.sweep.jobs import Plan, TrainSpec
 from sim_node.scenario import Scenario
-
-
-def train_run(algo: str, scenario: Scenario, cfg: TrainConfig, seed: int, out: Path, *, command: str,
-              summary_days: int, **kw) -> Path:
-    """Every report trains through here, so the trainer's calling convention changes in this one place."""
-    train(algo, scenario, cfg, seed, out, command=command, progress=False, summary_days=summary_days, **kw)
-    return out
 
 
 def is_complete(path: Path) -> bool:
@@ -56,19 +49,46 @@ def cli_command(algo: str, scenario: Scenario, cfg: TrainConfig, seed: int, out:
     return cmd.strip()
 
 
-def train_or_reuse(algo: str, scenario: Scenario, cfg: TrainConfig, seed: int, out: Path, retrain: bool,
-                   log: BuildLog, **kw) -> Path:
-    """Reuse ``out`` when it is finished (unless ``retrain``), else train it; log the training time behind it."""
-    if is_complete(out) and not retrain:
-        log(f"reuse {out}")
-        log.reused += 1
-    else:
-        t0 = time.time()
-        train_run(algo, scenario, cfg, seed, out, command=cli_command(algo, scenario, cfg, seed, out, **kw),
-                  summary_days=0 if algo != "cb" else 1, **kw)
-        log(f"trained {out} in {time.time() - t0:.0f} s")
-    log.training_s.append(wall_s(out))
-    return out
+class RunSet:
+    """The training runs a report needs, run as one sweep.
+
+    The report's code asks for each run by calling the set (``runs("drmarl", sc, cfg, seed, out, ...)``). While
+    ``collecting``, a call only lists the run as a sweep job and returns its path; ``sweep()`` then runs the
+    jobs that are not finished (in parallel on Ray, or serially) and switches the set to reading: a call then
+    returns the finished run and logs the training time behind it.
+    """
+
+    def __init__(self, root: Path, log: "BuildLog | None" = None):
+        self.root, self.log = Path(root), log
+        self.specs: list[TrainSpec] = []
+        self.collecting = True
+
+    def __call__(self, algo: str, scenario: Scenario, cfg: TrainConfig, seed: int, out: Path, *,
+                 command: str | None = None, **kw) -> Path:
+        if self.collecting:
+            groups = kw.get("groups")
+            self.specs.append(TrainSpec(
+                name=Path(out).relative_to(self.root).as_posix(), algo=algo, scenario=scenario.name, seed=seed,
+                cfg=cfg, out=Path(out), groups=None if groups is None else tuple(groups),
+                group_selection=kw.get("group_selection"),
+                command=command or cli_command(algo, scenario, cfg, seed, out, **kw),
+                summary_days=0 if algo != "cb" else 1))
+        elif self.log is not None:
+            self.log.training_s.append(wall_s(out))
+        return out
+
+    def sweep(self, engine: str, address: str | None, retrain: bool, num_cpus: int | None = None) -> None:
+        """Run the collected jobs (SweepError if any failed) and switch to reading the finished runs."""
+        say = self.log if self.log is not None else print
+        plan = Plan(self.specs, self.root / "logs", reuse=not retrain)
+        results = run_plan(plan, engine, address, num_cpus, say=say)
+        for r in results:
+            if r.status == "done":
+                say(f"trained {plan.jobs[plan.names.index(r.name)].out} in {r.wall_s:.0f} s")
+        if self.log is not None:
+            self.log.reused += sum(r.status == "reused" for r in results)
+        check(results)
+        self.collecting = False
 
 
 def wall_s(path: Path) -> float:
