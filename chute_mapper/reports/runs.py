@@ -49,6 +49,18 @@ def cli_command(algo: str, scenario: Scenario, cfg: TrainConfig, seed: int, out:
     return cmd.strip()
 
 
+def _cost(algo: str, scenario: Scenario, cfg: TrainConfig, groups, kw: dict) -> float:
+    """Roughly how long a run takes, relative to others (to start the biggest first): agent-steps, times the
+    members of a group-specific run, plus the MARL and Q_CB runs DRMARL with Q_CB trains first."""
+    f = scenario.config.floor
+    steps = cfg.episodes * f.n_steps * f.n_destinations
+    if algo == "group-marl":
+        return steps * len(groups if groups is not None else scenario.groups)
+    if algo == "drmarl" and kw.get("group_selection") == "cb":
+        return steps * 2 + cfg.cb.episodes * f.n_steps * f.n_destinations
+    return float(steps)
+
+
 class RunSet:
     """The training runs a report needs, run as one sweep.
 
@@ -72,7 +84,7 @@ class RunSet:
                 cfg=cfg, out=Path(out), groups=None if groups is None else tuple(groups),
                 group_selection=kw.get("group_selection"),
                 command=command or cli_command(algo, scenario, cfg, seed, out, **kw),
-                summary_days=0 if algo != "cb" else 1))
+                summary_days=0 if algo != "cb" else 1, cost=_cost(algo, scenario, cfg, groups, kw)))
         elif self.log is not None:
             self.log.training_s.append(wall_s(out))
         return out

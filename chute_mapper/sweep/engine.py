@@ -4,7 +4,8 @@ Ray: a local cluster started here with as many CPUs as the machine has, or an ex
 ``--ray-address HOST:PORT`` (or ``RAY_ADDRESS``). Each job is a task with ``num_cpus=1`` and torch on one
 thread; at most as many run at once as the cluster has CPUs, so a job printed as running is running. A
 failed job is reported with its error and log and the others go on; a finished job (complete output) is
-reused unless the plan says otherwise. Usage stats are always off (``RAY_USAGE_STATS_ENABLED=0``).
+reused unless the plan says otherwise. Pending jobs start biggest first (their ``cost``), so a long job does
+not start last and leave the other CPUs idle. Usage stats are always off (``RAY_USAGE_STATS_ENABLED=0``).
 
 On machines that forbid traffic to their own non-loopback address, start the local cluster inside a private
 network namespace: ``launch_scripts/private_netns.py`` (docs/sweeps.md, ../shared/notes/ray.md).
@@ -50,6 +51,7 @@ def run_plan(plan: Plan, engine: str = "ray", address: str | None = None, num_cp
             say(f"sweep [{i + 1}/{n}] reused {job.name}")
         else:
             pending.append(job)
+    pending.sort(key=lambda j: -j.cost)  # biggest first: the last job to start is a short one (stable for ties)
     for job in pending:
         say(f"sweep [{plan.names.index(job.name) + 1}/{n}] queued {job.name}")
     runner = _run_serial if engine == "serial" else _run_ray

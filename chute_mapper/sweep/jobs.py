@@ -41,6 +41,7 @@ class TrainSpec:
     cb_model: Path | None = None
     summary_days: int = 0
     command: str = ""
+    cost: float = 0.0  # a rough relative size: the engine starts the biggest pending jobs first
 
     def done(self) -> bool:
         try:
@@ -68,6 +69,7 @@ class EvalSpec:
     days: int
     seeds: tuple[int, ...]
     out: Path
+    cost: float = 0.0
 
     def done(self) -> bool:
         return Path(self.out).is_file()
