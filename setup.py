@@ -18,6 +18,7 @@ setup(
         "sim_node": ["scenarios/*.yaml"],
         "chute_mapper": ["models/*/*"],
         "chute_mapper.learning.training": ["defaults/*.yaml"],
+        "chute_mapper.mapping": ["tuned/*.yaml"],
     },
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),

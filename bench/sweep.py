@@ -40,8 +40,9 @@ def tiny_plan(root: Path, jobs: int) -> Plan:
 
 
 def collection_share(scenario: str, episodes: int) -> tuple[float, float]:
-    """Seconds of one training run with its gradient updates, and of the same run collecting experience only
-    (no update ever starts): whether rollout actors could help depends on the second's share of the first."""
+    """CPU seconds of one training run with its gradient updates, and of the same run collecting experience
+    only (no update ever starts): whether rollout actors could help depends on the second's share of the first.
+    CPU time of this process (torch on one thread), so the share holds even on a busy machine."""
     from chute_mapper.learning.training.groups import EpisodeGroups
     from chute_mapper.learning.training.loop import train_vdn
     from sim_node.scenario import Scenario
@@ -49,13 +50,13 @@ def collection_share(scenario: str, episodes: int) -> tuple[float, float]:
     sc = Scenario.load(scenario)
     cfg = default_train_config(scenario).with_overrides(episodes=episodes, eval_every=0)
     groups = EpisodeGroups(list(range(len(sc.groups))))
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     train_vdn(sc, cfg, groups, 0, progress=False)
-    full = time.perf_counter() - t0
+    full = time.process_time() - t0
     never = episodes * sc.config.floor.n_steps + 1
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     train_vdn(sc, cfg.with_overrides(learning_starts=never), groups, 0, progress=False)
-    return full, time.perf_counter() - t0
+    return full, time.process_time() - t0
 
 
 def timed(plan: Plan, engine: str) -> tuple[float, float]:
@@ -94,8 +95,8 @@ def main() -> int:
           f"(cluster start {tiny_start:.1f} s)")
     print(f"  Ray's cost per task beyond the cluster start: {1e3 * per_task:.0f} ms")
     full, collect = collection_share(args.scenario, args.episodes)
-    print(f"one {args.scenario} run of {args.episodes} episodes: {full:.1f} s; collecting its experience alone "
-          f"(no updates): {collect:.1f} s = {100 * collect / full:.0f} % of it")
+    print(f"one {args.scenario} run of {args.episodes} episodes: {full:.1f} CPU s; collecting its experience alone "
+          f"(no updates): {collect:.1f} CPU s = {100 * collect / full:.0f} % of it")
     return 0
 
 

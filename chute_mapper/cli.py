@@ -45,7 +45,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         forecast = None
         if args.policy == "static":
             forecast = forecast_distribution(scenario.groups, scenario.years(), args.forecast, g)
-        policy = make_baseline(args.policy, cfg, forecast, seed=args.seed)
+        policy = make_baseline(args.policy, cfg, forecast, seed=args.seed, scenario=scenario.name)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     result = simulate(scenario.floor(), policy, g, args.days, args.seed)
@@ -133,6 +133,15 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _warn_if_not_worth_deploying(policy, path: Path) -> None:
+    from chute_mapper.learning.deployment import warning
+
+    manifest = getattr(policy, "manifest", None)
+    text = warning(manifest) if manifest is not None else None
+    if text:
+        print(f"chute-mapper: warning: {path}: {text}", file=sys.stderr, flush=True)
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from chute_mapper.learning.learned_policy import load_policy
     from chute_mapper.learning.training.train import parse_groups
@@ -155,13 +164,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             raise UsageError(str(exc)) from None
         if spec == "default":
             pol.name = f"default ({pol.name})"
+        _warn_if_not_worth_deploying(pol, path)
         policies.append(pol)
     for name in [p for p in (args.policy or "").split(",") if p]:
         try:
             if name == "static":
                 policies.append(ForecastStaticPolicy(cfg, scenario.groups, scenario.years(), args.forecast))
             else:
-                policies.append(make_baseline(name, cfg, seed=seeds[0]))
+                policies.append(make_baseline(name, cfg, seed=seeds[0], scenario=scenario.name))
         except ValueError as exc:
             raise UsageError(str(exc)) from None
     if not policies:
@@ -335,6 +345,38 @@ def cmd_history(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_tune_reactive(args: argparse.Namespace) -> int:
+    from chute_mapper.learning.training.train import parse_groups
+    from chute_mapper.mapping.tuning import GRID, PLAIN, score, shipped_path, tune, write_tuned
+
+    scenario = _load_scenario(args.scenario)
+    try:
+        groups = parse_groups(args.groups, scenario)
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
+    best, scores = tune(scenario, groups, args.days, GRID, progress=lambda m: print(m, file=sys.stderr, flush=True))
+    plain = next((s for s in scores if s.params == PLAIN), None) or score(scenario, PLAIN, groups, args.days)
+    out = Path(args.out) if args.out else shipped_path(scenario.name)
+    write_tuned(out, scenario, best, plain, groups, args.days, GRID, args.command_line)
+    print(f"tried {len(scores)} settings of the reactive rule on {args.days} validation day(s) of "
+          f"{len(groups)} group(s)")
+    print(f"plain reactive: mean {100 * plain.mean:.2f}%, worst group {plain.worst_group} {100 * plain.worst:.2f}%")
+    print(f"tuned reactive: mean {100 * best.mean:.2f}%, worst group {best.worst_group} {100 * best.worst:.2f}% "
+          f"with {best.params.to_dict()}")
+    print(f"wrote {out}")
+    return 0
+
+
+def _add_tune_parser(sub) -> None:
+    u = sub.add_parser("tune-reactive", help="tune the reactive rule's knobs for the worst group on validation days")
+    u.add_argument("--scenario", default="simplified")
+    u.add_argument("--groups", default="all", help="training groups to tune on: all, yearN or a comma list")
+    u.add_argument("--days", type=int, default=2, help="validation days per group")
+    u.add_argument("--out", help="where to write the YAML (default: the shipped file the 'tuned_reactive' policy "
+                                 "reads, chute_mapper/mapping/tuned/<scenario>.yaml)")
+    u.set_defaults(func=cmd_tune_reactive)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="chute-mapper", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -392,6 +434,7 @@ def build_parser() -> argparse.ArgumentParser:
     h.add_argument("--dates-only", action="store_true", help="print only the picked dates, comma-separated")
     h.set_defaults(func=cmd_history)
 
+    _add_tune_parser(sub)
     b = sub.add_parser("bag", help="inspect or repair recorded bags")
     bs = b.add_subparsers(dest="bag_command", required=True)
     bi = bs.add_parser("info", help="topics, types, message counts and time range of a bag")

@@ -191,7 +191,7 @@ def closed_loop(args) -> int:
             if args.policy == "static":
                 pol = ForecastStaticPolicy(cfg, scenario.groups, scenario.years(), "mixture")
             else:
-                pol = make_baseline(args.policy, cfg)
+                pol = make_baseline(args.policy, cfg, scenario=scenario.name)
         else:
             path = resolve_model(args.policy, scenario.name)
             pol = load_policy(path, cfg)

@@ -12,3 +12,6 @@ def day_seed(seed: int, day: int) -> list[int]:
 def policy_seed(seed: int, day: int) -> list[int]:
     """Seed of a policy's own randomness on that day (the random baseline, exploration)."""
     return [int(seed), int(day), 1]
+
+
+VALIDATION_SEED = 900001  # validation days (checkpoint selection, tuning): [VALIDATION_SEED, day]

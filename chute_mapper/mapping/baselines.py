@@ -6,6 +6,7 @@
   difference. It never looks at what happens on the floor.
 * ``reactive``: each step the free chutes go to the destinations with the most recirculation per chute
   in the last step, each asking for as many chutes as would have sorted what it recirculated.
+* ``tuned_reactive``: the same rule with its knobs tuned on validation days (mapping/tuning.py).
 * ``random``: a joint action drawn uniformly from all feasible ones (range and budget).
 """
 
@@ -15,7 +16,7 @@ import numpy as np
 
 from chute_mapper.mapping.policy import Policy
 from sim_node.config import FloorConfig
-from sim_node.fallback import reactive_action, take_top_units
+from sim_node.fallback import PLAIN, ReactiveParams, reactive_action, take_top_units
 from sim_node.floor import FloorObservation
 from sim_node.induction import InductionDistribution
 
@@ -85,13 +86,15 @@ class ForecastStaticPolicy(Policy):
 
 
 class ReactivePolicy(Policy):
-    name = "reactive"
+    """The reactive rule; with ``params``, its tuned variant (``reactive (tuned)``, mapping/tuning.py)."""
 
-    def __init__(self, cfg: FloorConfig):
+    def __init__(self, cfg: FloorConfig, params: ReactiveParams = PLAIN, name: str | None = None):
         self.cfg = cfg
+        self.params = params
+        self.name = name or ("reactive" if params == PLAIN else "reactive (tuned)")
 
     def act(self, obs: FloorObservation) -> np.ndarray:
-        return reactive_action(obs, self.cfg)  # the simulator's own fallback rule
+        return reactive_action(obs, self.cfg, self.params)  # the simulator's own fallback rule, maybe tuned
 
 
 class RandomPolicy(Policy):
@@ -132,16 +135,24 @@ class RandomPolicy(Policy):
         return out
 
 
-BASELINES = ("static", "reactive", "random")
+BASELINES = ("static", "reactive", "tuned_reactive", "random")
 
 
-def make_baseline(name: str, cfg: FloorConfig, forecast: InductionDistribution | None = None, seed=0) -> Policy:
+def make_baseline(name: str, cfg: FloorConfig, forecast: InductionDistribution | None = None, seed=0,
+                  scenario: str | None = None) -> Policy:
+    """``tuned_reactive`` needs ``scenario``: its knobs are the ones tuned for that scenario (shipped file)."""
     if name == "static":
         if forecast is None:
             raise ValueError("the static policy needs a forecast distribution")
         return StaticPolicy(cfg, forecast)
     if name == "reactive":
         return ReactivePolicy(cfg)
+    if name == "tuned_reactive":
+        if scenario is None:
+            raise ValueError("the tuned reactive rule needs the scenario it was tuned for")
+        from chute_mapper.mapping.tuning import load_tuned
+
+        return ReactivePolicy(cfg, load_tuned(scenario))
     if name == "random":
         return RandomPolicy(cfg, seed)
     raise ValueError(f"unknown baseline policy '{name}' (choose from {', '.join(BASELINES)})")

@@ -75,15 +75,16 @@ def floor_facts() -> list[str]:
 
 
 def _baseline_metrics(sc: Scenario, plan: str, days: int) -> list[list[dict]]:
-    """Each group's mean metrics under the four baselines (the static plan from the group's own forecast, from
-    the floor's ``plan`` forecast, reactive, random)."""
+    """Each group's mean metrics under the five baselines (the static plan from the group's own forecast, from
+    the floor's ``plan`` forecast, reactive, reactive with its knobs tuned on validation days, random)."""
     cfg, groups, years = sc.config.floor, sc.groups, sc.years()
     table = []
     for g in range(len(groups)):
         cols = []
-        for pol, fc in (("static", "group"), ("static", plan), ("reactive", None), ("random", None)):
+        for pol, fc in (("static", "group"), ("static", plan), ("reactive", None), ("tuned_reactive", None),
+                        ("random", None)):
             f = forecast_distribution(groups, years, fc, g) if fc else None
-            cols.append(_rate(sc, make_baseline(pol, cfg, f, seed=0), g, days))
+            cols.append(_rate(sc, make_baseline(pol, cfg, f, seed=0, scenario=sc.name), g, days))
         table.append(cols)
     return table
 
@@ -96,16 +97,17 @@ def _rates_pct(table: list[list[dict]]) -> np.ndarray:
 def _baseline_table(name: str, plan: str, labels: list[str], table: list[list[dict]]) -> list[str]:
     """Per group rate (throughput) under each baseline, then the mean and the worst group."""
     lines = [f"## `{name}`", ""]
-    head = f"| group | label | static (own forecast) | static ({plan} forecast) | reactive | random |"
-    lines += [head, "|" + "---|" * 6]
+    head = (f"| group | label | static (own forecast) | static ({plan} forecast) | reactive | reactive (tuned) "
+            "| random |")
+    lines += [head, "|" + "---|" * 7]
     for g, cols in enumerate(table):
         cells = " | ".join(f"{100 * c['recirculation_rate']:.2f} ({c['throughput']:.0f})" for c in cols)
         lines.append(f"| {g + 1} | {labels[g]} | {cells} |")
     rates = _rates_pct(table)
     return lines + [
         "",
-        "| | static (own) | static (" + plan + ") | reactive | random |",
-        "|---|---|---|---|---|",
+        "| | static (own) | static (" + plan + ") | reactive | reactive (tuned) | random |",
+        "|---|---|---|---|---|---|",
         "| mean | " + " | ".join(f"{v:.2f}" for v in rates.mean(axis=0)) + " |",
         "| worst group | " + " | ".join(f"{v:.2f}" for v in rates.max(axis=0)) + " |",
         "",

@@ -17,6 +17,7 @@ import yaml
 from rclpy.node import Node
 from std_msgs.msg import String
 
+from chute_mapper.learning.deployment import warning as deployment_warning
 from chute_mapper.learning.learned_policy import VDNPolicy, set_torch_threads
 from chute_mapper.learning.model_io import resolve_model
 from chute_mapper.mapping.allocation import SOLVERS
@@ -26,6 +27,16 @@ from sim_node.errors import InputError
 from sim_node.node_runtime import node_process, run_main
 
 PARAMS = {"model": "default", "solver": "dp", "torch_threads": 1}
+
+
+def info_summary(path, manifest, solver: str, scenario_name: str) -> dict:
+    """What ``/mapper/info`` says about the model it serves, with the not-worth-deploying warning if it has one."""
+    summary = {"model": str(path), "name": manifest.name, "algo": manifest.algo,
+               "group_selection": manifest.group_selection, "solver": solver, "scenario": scenario_name}
+    not_worth = deployment_warning(manifest)
+    if not_worth:
+        summary["warning"] = not_worth
+    return summary
 
 
 class MapperNode(Node):
@@ -69,9 +80,9 @@ class MapperNode(Node):
                 f"model {path} was trained on scenario '{manifest.scenario_name}' digest {mdigest}; "
                 f"this floor is '{scenario.name}' digest {scenario.digest()} (same shape, other parameters)"
             )
-        summary = {"model": str(path), "name": manifest.name, "algo": manifest.algo,
-                   "group_selection": manifest.group_selection, "solver": self.p["solver"],
-                   "scenario": scenario.name}
+        summary = info_summary(path, manifest, self.p["solver"], scenario.name)
+        if "warning" in summary:
+            self.get_logger().warning(f"{path}: {summary['warning']}")
         self.pub_info.publish(String(data=yaml.safe_dump(summary, sort_keys=False)))
         self.get_logger().info(f"serving {path} ({summary['name']}) on '{scenario.name}' "
                                f"with the {self.p['solver']} solver")

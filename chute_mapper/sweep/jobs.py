@@ -75,7 +75,8 @@ class EvalSpec:
     def run(self) -> None:
         sc = Scenario.load(self.scenario)
         cfg = sc.config.floor
-        pol = make_baseline(self.policy, cfg) if self.policy in BASELINES else load_policy(self.policy, cfg)
+        pol = (make_baseline(self.policy, cfg, scenario=self.scenario) if self.policy in BASELINES
+               else load_policy(self.policy, cfg))
         res = evaluate(sc.floor(), pol, list(self.groups), self.days, list(self.seeds), sc.groups.labels)
         out = Path(self.out)
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -27,9 +27,9 @@ from chute_mapper.learning.training.replay import Transition, transition_buffer
 from chute_mapper.mapping.evaluation import evaluate, summarise
 from sim_node.floor import FEATURE_NAMES, DayMetrics, Floor
 from sim_node.scenario import Scenario
+from sim_node.seeds import VALIDATION_SEED
 
 TRAIN_SEED_TAG = 104729  # training days are [seed, TAG, episode]: never the same as a test day [seed, day]
-VALIDATION_SEED = 900001  # validation days for checkpoint selection: [VALIDATION_SEED, day]; tests use small seeds
 
 CURVE_FIELDS = (
     "episode", "env_steps", "simulated_steps", "updates", "wall_s", "epsilon", "group", "train_return",

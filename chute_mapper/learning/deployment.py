@@ -1,0 +1,61 @@
+"""Is a learned mapper worth deploying? Its figures next to the plain and the tuned reactive rule on validation
+days, kept in the shipped model's manifest and said out loud where the model is used.
+
+The rule (issue 10): a model beats a rule when both its mean and its worst-group recirculation rate are lower
+on the same validation days (``[VALIDATION_SEED, day]``: never training or test days). A shipped model that
+does not beat the tuned reactive rule is still shipped, with a warning that ``chute-mapper evaluate --model
+default`` prints and the mapper publishes on ``/mapper/info``; nothing hides it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from chute_mapper.learning.learned_policy import load_policy
+from chute_mapper.learning.manifest import Manifest
+from chute_mapper.mapping.baselines import ReactivePolicy
+from chute_mapper.mapping.evaluation import evaluate, summarise
+from chute_mapper.mapping.tuning import load_tuned
+from sim_node.scenario import Scenario
+from sim_node.seeds import VALIDATION_SEED
+
+KEY = "deployment_check"
+
+
+def _figures(scenario: Scenario, policy, days: int) -> dict:
+    groups = list(range(len(scenario.groups)))
+    s = summarise(evaluate(scenario.floor(), policy, groups, days, [VALIDATION_SEED], scenario.groups.labels))
+    return {"mean": round(s["mean"], 6), "worst": round(s["worst"], 6), "worst_group": int(s["worst_group"])}
+
+
+def _beats(a: dict, b: dict) -> bool:
+    return a["mean"] < b["mean"] and a["worst"] < b["worst"]
+
+
+def deployment_check(scenario: Scenario, model: str | Path, days: int = 2) -> dict:
+    """The model, the reactive rule and the tuned reactive rule on ``days`` validation days of every group."""
+    cfg = scenario.config.floor
+    fig = {
+        "model": _figures(scenario, load_policy(model, cfg), days),
+        "reactive": _figures(scenario, ReactivePolicy(cfg), days),
+        "reactive (tuned)": _figures(scenario, ReactivePolicy(cfg, load_tuned(scenario.name)), days),
+    }
+    return {
+        "seed": VALIDATION_SEED, "days_per_group": days, "groups": "all", **fig,
+        "beats_reactive": _beats(fig["model"], fig["reactive"]),
+        "beats_tuned_reactive": _beats(fig["model"], fig["reactive (tuned)"]),
+        "rule": "beats a rule = lower mean AND lower worst-group recirculation rate on the same validation days",
+    }
+
+
+def warning(manifest: Manifest) -> str | None:
+    """One line for users when the model is not better than the tuned reactive rule (or was never checked)."""
+    check = manifest.extra.get(KEY)
+    if not isinstance(check, dict):
+        return None
+    if check.get("beats_tuned_reactive"):
+        return None
+    m, t = check["model"], check["reactive (tuned)"]
+    return (f"this model does not beat the tuned reactive rule on validation days (model: mean {100 * m['mean']:.2f}%, "
+            f"worst group {100 * m['worst']:.2f}%; tuned reactive: mean {100 * t['mean']:.2f}%, worst group "
+            f"{100 * t['worst']:.2f}%): the floor is better off with `tuned_reactive`")
