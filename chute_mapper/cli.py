@@ -74,6 +74,23 @@ def print_run(result: RunResult, scenario: Scenario, as_json: bool, extra: dict 
     print(format_table(rows))
 
 
+def _check_out(out: Path, force: bool) -> None:
+    """A finished model is not trained over without --force; a stopped run is continued from its checkpoint (and
+    its finished parts) unless --force starts it over."""
+    from chute_mapper.learning.model_io import read_manifest
+    from chute_mapper.learning.training.resume import CHECKPOINT
+
+    try:
+        read_manifest(out)
+        finished = True
+    except ModelError:
+        finished = False
+    if finished and not force:
+        raise UsageError(f"{out} already holds a finished model; give another --out, or --force to train it again")
+    if not force and any(p.name == CHECKPOINT for p in out.glob("**/")):
+        print(f"continuing the stopped run in {out} from its last checkpoint", flush=True)
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from chute_mapper.learning.training.config import default_train_config, load_train_config
     from chute_mapper.learning.training.loop import reward_scale
@@ -110,12 +127,13 @@ def cmd_train(args: argparse.Namespace) -> int:
         groups = parse_groups(args.groups, scenario)
         if args.algo == "drmarl" and args.group_selection is None:
             raise UsageError("--algo drmarl needs --group-selection cb|random|exhaustive")
+        _check_out(Path(args.out), args.force)
         run = run_job(TrainJob(
             args.algo, scenario, cfg, args.seed, Path(args.out), groups=groups, group_selection=args.group_selection,
             marl_model=Path(args.marl_model) if args.marl_model else None,
             cb_model=Path(args.cb_model) if args.cb_model else None,
             command=args.command_line, summary_days=args.summary_days, progress=not args.no_progress,
-            seed_transitions=seed_transitions, extra_manifest=extra,
+            seed_transitions=seed_transitions, extra_manifest=extra, resume=not args.force,
         ))
     except (ConfigError, ModelError) as exc:
         raise UsageError(str(exc)) from None
@@ -409,6 +427,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--config", help="YAML file of training settings (overrides the scenario's defaults)")
     t.add_argument("--summary-days", type=int, default=2, help="test days per group for the manifest's evaluation")
     t.add_argument("--from-bags", help="train from recorded days: a bag, or a folder of bags (groups by SAA over them)")
+    t.add_argument("--force", action="store_true", help="train again into an --out that holds a finished model")
     t.add_argument("--grouping",
                    help="with --from-bags: YAML file mapping ISO dates to group labels (default: week number)")
     t.add_argument("--strict", action="store_true", help="with --from-bags: stop at the first bag that cannot be read")

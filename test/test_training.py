@@ -16,7 +16,7 @@ from chute_mapper.learning.training.groups import BanditGroups, EpisodeGroups, E
 from chute_mapper.learning.training.learner import VDNLearner
 from chute_mapper.learning.training.loop import linear_schedule, reward_scale, train_vdn
 from chute_mapper.learning.training.replay import Batch, ReplayBuffer, Transition, transition_buffer
-from chute_mapper.learning.training.train import ALGOS, TRAINERS, TrainJob, parse_groups, run_job, train
+from chute_mapper.learning.training.train import ALGOS, TRAINERS, TrainJob, parse_groups, run_job
 from chute_mapper.mapping.allocation import allocate, objective
 from sim_node.floor import FEATURE_NAMES, agent_rewards
 
@@ -135,21 +135,21 @@ def test_every_algorithm_writes_a_loadable_model(tmp_path, simplified, capsys):
                  *args]) == 0
     for sel in ("cb", "random", "exhaustive"):
         extra = ["--cb-model", str(tmp_path / "cb")] if sel == "cb" else []
-        assert main(["train", "--algo", "drmarl", "--group-selection", sel, *extra, "--out", str(tmp_path / sel),
-                     *args]) == 0
+        assert main(["train", "--algo", "drmarl", "--group-selection", sel, *extra, "--out",
+                     str(tmp_path / f"drmarl_{sel}"), *args]) == 0
     assert main(["train", "--algo", "group-marl", "--groups", "1,2", "--out", str(tmp_path / "gm"), *args]) == 0
     out = capsys.readouterr().out
     assert "worst group" in out
-    for name in ("marl", "cb", "random", "exhaustive"):
+    for name in ("marl", "cb", "drmarl_cb", "drmarl_random", "drmarl_exhaustive"):
         m = read_manifest(tmp_path / name)
         assert m.training.seed == 1 and m.training.command.startswith("chute-mapper train")
         assert m.extra["code_version"]["package"] and m.scenario_name == "simplified"
         assert m.floor.observation == tuple(FEATURE_NAMES) and m.floor.action_max == 1
         load_model(tmp_path / name, cfg)
-    exhaustive = read_manifest(tmp_path / "exhaustive").training
+    exhaustive = read_manifest(tmp_path / "drmarl_exhaustive").training
     assert exhaustive.simulated_steps == 9 * exhaustive.extra["env_steps"]
     assert read_manifest(tmp_path / "gm").members == {"0": "group_01", "1": "group_02"}
-    assert main(["evaluate", "--scenario", "simplified", "--model", str(tmp_path / "random"),
+    assert main(["evaluate", "--scenario", "simplified", "--model", str(tmp_path / "drmarl_random"),
                  "--model", str(tmp_path / "gm"), "--groups", "1,2", "--days", "1", "--out", str(tmp_path / "ev"),
                  "--json"]) == 0
     ev = json.loads(capsys.readouterr().out)
@@ -227,7 +227,7 @@ def test_algorithms_are_a_table_of_trainers(tmp_path, simplified):
     job = TrainJob("marl", simplified, cfg, 2, tmp_path / "m", groups=[0], summary_days=0, progress=False)
     run = run_job(job)
     assert run.manifest.algo == "marl" and run.manifest.extra["training_groups"] == [1]
-    again = train("marl", simplified, cfg, 2, tmp_path / "w", groups=[0], summary_days=0, progress=False)
+    again = run_job(job.but(out=tmp_path / "w"))
     assert (run.path / "weights.safetensors").read_bytes() == (again.path / "weights.safetensors").read_bytes()
     with pytest.raises(ConfigError, match="unknown algorithm 'ppo'"):
         run_job(job.but(algo="ppo"))

@@ -58,6 +58,7 @@ class TrainConfig:
     worst_case: Literal["reward", "return"] = "reward"  # what DRMARL minimises over groups (eq. 13 / eq. 17)
     torch_threads: int = 1
     eval_every: int = 0  # episodes between validation runs (0: never)
+    checkpoint_every: int = 25  # episodes between saved training states a stopped run resumes from (0: never)
     # the checkpoint to return; auto: mean (MARL), worst (DRMARL)
     select: Literal["auto", "final", "mean", "worst"] = "auto"
     cb: CBConfig = field(default_factory=CBConfig)
@@ -73,6 +74,8 @@ class TrainConfig:
             raise ConfigError("batch_size must be >= 1 and buffer_size >= batch_size")
         if not (0 <= self.eps_end <= self.eps_start <= 1) or not 0 < self.eps_fraction <= 1:
             raise ConfigError("need 0 <= eps_end <= eps_start <= 1 and 0 < eps_fraction <= 1")
+        if self.checkpoint_every < 0:
+            raise ConfigError(f"checkpoint_every must be >= 0 (0: never), got {self.checkpoint_every}")
         if self.train_every < 1 or self.target_update < 1:
             raise ConfigError("train_every and target_update must be >= 1")
 

@@ -11,10 +11,11 @@ class CurveLog:
     """``with CurveLog(path, fields) as log: log.write(row)``: each row is kept in ``log.rows`` and, with a
     path, written and flushed at once (a long run can be watched); the file is closed on leaving."""
 
-    def __init__(self, path: Path | None, fields: Sequence[str]):
+    def __init__(self, path: Path | None, fields: Sequence[str], rows: Sequence[dict] = ()):
+        """``rows``: the rows of an earlier part of the run (a resumed one): written first, then the new ones."""
         self.path = path
         self.fields = tuple(fields)
-        self.rows: list[dict] = []
+        self.rows: list[dict] = list(rows)
         self._fh = None
         self._writer = None
 
@@ -24,6 +25,7 @@ class CurveLog:
             self._fh = open(self.path, "w", newline="")
             self._writer = csv.DictWriter(self._fh, fieldnames=self.fields)
             self._writer.writeheader()
+            self._writer.writerows(self.rows)
         return self
 
     def write(self, row: dict) -> None:

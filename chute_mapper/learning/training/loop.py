@@ -24,6 +24,7 @@ from chute_mapper.learning.training.curves import CurveLog
 from chute_mapper.learning.training.groups import ExhaustiveGroups, GroupSelector
 from chute_mapper.learning.training.learner import VDNLearner
 from chute_mapper.learning.training.replay import Transition, transition_buffer
+from chute_mapper.learning.training.resume import RunState, load_checkpoint, save_checkpoint
 from chute_mapper.mapping.evaluation import evaluate, summarise
 from sim_node.floor import FEATURE_NAMES, DayMetrics, Floor
 from sim_node.scenario import Scenario
@@ -82,6 +83,7 @@ def train_vdn(
     label: str = "train",
     progress: bool = True,
     seed_transitions: Sequence[Transition] | None = None,
+    run_dir: Path | None = None,
 ) -> TrainResult:
     """Train the shared Q' under ``selector``'s groups.
 
@@ -89,29 +91,28 @@ def train_vdn(
     ``eval_groups`` (days never used for training or testing); with ``cfg.select`` = ``mean`` or ``worst``
     the returned network is the checkpoint with the best mean or worst-group recirculation rate there
     (each method selects on its own objective: MARL on the mean over its training groups, DRMARL on the
-    worst group of the ambiguity set); ``final`` keeps the last one.
+    worst group of the ambiguity set); ``final`` keeps the last one. With ``run_dir``, the whole training
+    state is saved there every ``cfg.checkpoint_every`` episodes, and a run that finds one continues from it
+    (resume.py): the result is the same as if it had not stopped.
     """
     torch.manual_seed(seed)
     torch.set_num_threads(cfg.torch_threads)
-    rng = np.random.default_rng([seed, 1])
-    floor = scenario.floor()
-    fcfg = scenario.config.floor
-    shape = net_shape(scenario, cfg)
-    net = SharedQNet(shape)
-    controller = VDNController(net, fcfg, cfg.exploration, seed=[seed, 2])
-    learner = VDNLearner(net, cfg)
-    if isinstance(selector, ExhaustiveGroups) and selector.value_fn is None and selector.worst_case == "return":
-        selector.value_fn = learner.target_values
-    buffer = transition_buffer(cfg.buffer_size, shape.n_agents, shape.n_features, seed=[seed, 3])
-    for tr in seed_transitions or ():
-        buffer.add(tr)  # recorded days (offline training from bags) fill the buffer before any episode
+    parts = _parts(scenario, cfg, selector, seed, eval_groups)
+    net, learner, buffer, controller, rng = (parts[k] for k in ("net", "learner", "buffer", "controller", "rng"))
+    floor, fcfg, checkpoints = parts["floor"], scenario.config.floor, parts["best"]
+    identity = {"seed": seed, "config": cfg.to_dict(), "selector": selector.name, "label": label}
+    state = load_checkpoint(run_dir, identity, parts) if run_dir is not None else None
+    if state is None:
+        state = RunState(0, 0, 0, 0.0, [])
+        for tr in seed_transitions or ():
+            buffer.add(tr)  # recorded days (offline training from bags) fill the buffer before any episode
     scale = reward_scale(scenario)
     decay_steps = max(1, int(cfg.eps_fraction * (cfg.episodes * fcfg.n_steps)))
-    checkpoints = Checkpoints(scenario, cfg, floor, eval_groups)
-    result = TrainResult(net, shape)
-    t0 = time.perf_counter()
-    bar = tqdm(range(cfg.episodes), desc=label, disable=not progress, leave=False, dynamic_ncols=True)
-    with CurveLog(curves_csv, CURVE_FIELDS) as log:
+    result = TrainResult(net, parts["shape"], env_steps=state.env_steps, simulated_steps=state.simulated_steps)
+    t0 = time.perf_counter() - state.wall_s
+    bar = tqdm(range(state.episode, cfg.episodes), desc=label, disable=not progress, leave=False,
+               dynamic_ncols=True, initial=state.episode, total=cfg.episodes)
+    with CurveLog(curves_csv, CURVE_FIELDS, state.rows) as log:
         for ep in bar:
             group = selector.episode_group(rng, len(scenario.groups))
             obs = floor.reset([seed, TRAIN_SEED_TAG, ep], group)
@@ -138,6 +139,9 @@ def train_vdn(
                 t0 += checkpoints.evaluate(net, ep, row)  # evaluation is not training time
                 row["wall_s"] = round(time.perf_counter() - t0, 3)
             log.write(row)
+            if run_dir is not None and cfg.checkpoint_every and (ep + 1) % cfg.checkpoint_every == 0:
+                state = RunState(ep + 1, result.env_steps, result.simulated_steps, time.perf_counter() - t0, log.rows)
+                save_checkpoint(run_dir, identity, state, parts)
             bar.set_postfix(ret=f"{ep_return:.2f}", recirc=f"{100 * m.recirculation_rate:.1f}%")
     result.curves = log.rows
     result.wall_s = time.perf_counter() - t0
@@ -145,6 +149,24 @@ def train_vdn(
     result.selected_episode = checkpoints.restore_best(net)
     net.eval()
     return result
+
+
+def _parts(scenario: Scenario, cfg: TrainConfig, selector: GroupSelector, seed: int,
+           eval_groups: list[int] | None) -> dict:
+    """The moving parts of a training run, each with its own seeded generator (what a checkpoint saves)."""
+    floor = scenario.floor()
+    shape = net_shape(scenario, cfg)
+    net = SharedQNet(shape)
+    learner = VDNLearner(net, cfg)
+    if isinstance(selector, ExhaustiveGroups) and selector.value_fn is None and selector.worst_case == "return":
+        selector.value_fn = learner.target_values
+    return {
+        "floor": floor, "shape": shape, "net": net, "learner": learner, "selector": selector,
+        "rng": np.random.default_rng([seed, 1]),
+        "controller": VDNController(net, scenario.config.floor, cfg.exploration, seed=[seed, 2]),
+        "buffer": transition_buffer(cfg.buffer_size, shape.n_agents, shape.n_features, seed=[seed, 3]),
+        "best": Checkpoints(scenario, cfg, floor, eval_groups),
+    }
 
 
 def curve_row(ep: int, result: TrainResult, updates: int, wall_s: float, eps: float, group: int, ep_return: float,

@@ -17,6 +17,7 @@ cb`` without ``cb_model`` trains MARL then Q_CB.
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
@@ -43,6 +44,7 @@ from chute_mapper.learning.training.groups import (
 )
 from chute_mapper.learning.training.loop import reward_scale, train_vdn
 from chute_mapper.learning.training.replay import Transition
+from chute_mapper.learning.training.resume import remove_checkpoint
 from chute_mapper.mapping.evaluation import evaluate, summarise
 from sim_node.config import ConfigError
 from sim_node.scenario import Scenario
@@ -90,6 +92,7 @@ class TrainJob:
     progress: bool = True
     seed_transitions: Sequence[Transition] | None = None  # recorded days: fill the Q' trainers' buffer first
     extra_manifest: dict | None = None  # Q' trainers: merged into the manifest's "training" section
+    resume: bool = True  # continue a stopped run in ``out`` (its checkpoint, its finished parts); False: start over
 
     @property
     def all_groups(self) -> list[int]:
@@ -144,13 +147,13 @@ def summary(scenario: Scenario, net, days: int) -> dict:
 
 def _vdn_run(job: TrainJob, selector: GroupSelector, name: str, extra: dict | None = None) -> TrainRun:
     """Train the shared Q' for ``job`` under ``selector`` (validated on the job's training groups) and save it."""
-    out, cfg = Path(job.out), job.cfg
+    out, cfg = Path(job.out), _selected(job).cfg
     out.mkdir(parents=True, exist_ok=True)
-    if cfg.select == "auto":  # each method keeps the checkpoint that is best on its own objective
-        cfg = cfg.with_overrides(select="worst" if job.algo == "drmarl" else "mean")
+    if not job.resume:
+        remove_checkpoint(out)
     groups = job.train_groups
     res = train_vdn(job.scenario, cfg, selector, job.seed, eval_groups=groups, curves_csv=out / "curves.csv",
-                    label=name, progress=job.progress, seed_transitions=job.seed_transitions)
+                    label=name, progress=job.progress, seed_transitions=job.seed_transitions, run_dir=out)
     manifest = _base_manifest(job, "vdn", name, cfg)
     manifest["algo"] = job.algo
     manifest["group_selection"] = job.group_selection
@@ -168,12 +171,33 @@ def _vdn_run(job: TrainJob, selector: GroupSelector, name: str, extra: dict | No
     if job.summary_days:
         manifest["evaluation"] = summary(job.scenario, res.net, job.summary_days)
     save_model(out, res.net, manifest)
+    remove_checkpoint(out)  # the model is complete: nothing to resume
     return TrainRun(out, read_manifest(out))
 
 
 def train_marl(job: TrainJob) -> TrainRun:
     """VDN DQN on the job's groups, each episode's group drawn from them."""
     return _vdn_run(job.but(group_selection=None), EpisodeGroups(job.train_groups), "marl", job.extra_manifest)
+
+
+def _finished(job: TrainJob) -> TrainRun | None:
+    """The part of a resumed run that already finished (same seed and settings), so it is not trained again."""
+    if not job.resume:
+        return None
+    try:
+        m = read_manifest(job.out)
+    except ModelError:
+        return None
+    same = m.training.seed == job.seed and m.training.config == json.loads(json.dumps(_selected(job).cfg.to_dict()))
+    return TrainRun(Path(job.out), m) if same else None
+
+
+def _selected(job: TrainJob) -> TrainJob:
+    """The job with its checkpoint rule resolved (what a Q' run's manifest records): each method keeps the
+    checkpoint that is best on its own objective, MARL the mean, DRMARL the worst group."""
+    if job.cfg.select == "auto" and job.algo in ("marl", "drmarl"):
+        return job.but(cfg=job.cfg.with_overrides(select="worst" if job.algo == "drmarl" else "mean"))
+    return job
 
 
 def train_group_marl(job: TrainJob) -> TrainRun:
@@ -186,7 +210,7 @@ def train_group_marl(job: TrainJob) -> TrainRun:
         own = [tr for tr in job.seed_transitions if tr.group == g] if job.seed_transitions else None
         member = job.but(algo="marl", out=out / sub, groups=[g], group_selection=None, summary_days=0,
                          seed_transitions=own)
-        run = _vdn_run(member, EpisodeGroups([g]), f"marl-group-{g + 1}", job.extra_manifest)
+        run = _finished(member) or _vdn_run(member, EpisodeGroups([g]), f"marl-group-{g + 1}", job.extra_manifest)
         members[str(g)] = sub
         total += run.manifest.training.wall_s
     manifest = _base_manifest(job, "group-specific", "group-specific")
@@ -205,7 +229,7 @@ def train_cb_job(job: TrainJob) -> TrainRun:
         marl_cfg = cfg.with_overrides(episodes=cfg.cb.marl_episodes or cfg.episodes)
         marl_job = job.but(algo="marl", cfg=marl_cfg, out=out / "marl", groups=None, group_selection=None,
                            summary_days=0, seed_transitions=None, extra_manifest=None)
-        run = _vdn_run(marl_job, EpisodeGroups(job.all_groups), "marl")
+        run = _finished(marl_job) or _vdn_run(marl_job, EpisodeGroups(job.all_groups), "marl")
         marl_model = run.path
         prereq["marl_wall_s"] = run.manifest.training.wall_s
     marl = load_model(marl_model, scenario.config.floor, kind="vdn")
@@ -236,7 +260,7 @@ def train_drmarl(job: TrainJob) -> TrainRun:
         if cb_model is None:
             cb_job = TrainJob("cb", scenario, cfg, job.seed, Path(job.out) / "prereq_cb", groups=job.all_groups,
                               command=job.command, summary_days=job.summary_days, progress=job.progress)
-            cb_run = run_job(cb_job)
+            cb_run = _finished(cb_job) or run_job(cb_job)
             cb_model = cb_run.path
             t = cb_run.manifest.training
             extra["prerequisite_wall_s"] = round(t.wall_s + t.extra.get("marl_wall_s", 0.0), 3)
@@ -269,24 +293,3 @@ def run_job(job: TrainJob) -> TrainRun:
     if trainer is None:
         raise ConfigError(f"unknown algorithm '{job.algo}' (choose from {', '.join(ALGOS)})")
     return trainer(job)
-
-
-def train(
-    algo: str,
-    scenario: Scenario,
-    cfg: TrainConfig,
-    seed: int,
-    out: Path,
-    groups: Sequence[int] | None = None,
-    group_selection: str | None = None,
-    marl_model: Path | None = None,
-    cb_model: Path | None = None,
-    command: str = "",
-    summary_days: int = 2,
-    progress: bool = True,
-    seed_transitions: Sequence[Transition] | None = None,
-    extra_manifest: dict | None = None,
-) -> TrainRun:
-    """``run_job(TrainJob(...))`` with the job's fields as arguments (the report generators call this)."""
-    return run_job(TrainJob(algo, scenario, cfg, seed, Path(out), groups, group_selection, marl_model, cb_model,
-                            command, summary_days, progress, seed_transitions, extra_manifest))

@@ -1,0 +1,127 @@
+"""Resumable training: the whole state of a Q' training run, saved every ``checkpoint_every`` episodes into
+``<run>/checkpoint/`` and loaded to continue as if the run had never stopped.
+
+That state is the network, its target copy, the optimiser's moments, the replay buffer, every random
+generator (episode groups, exploration, the uniform explorer, the buffer's sampling, the group selector's),
+torch's generator, the counters, the best state kept for checkpoint selection so far, and the curve rows.
+Tensors go to safetensors (loading a checkpoint runs no code), generator states and counters to JSON. A
+checkpoint is written to a temporary folder and renamed over the old one, so a kill mid-write leaves the
+previous checkpoint whole. A finished run removes its checkpoint (the model directory is what remains).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from safetensors.torch import load_file, save_file
+
+from sim_node.config import ConfigError
+
+CHECKPOINT = "checkpoint"
+FORMAT = "chute_mapper.train_checkpoint/1"
+
+
+@dataclass
+class RunState:
+    """What the loop carries from one episode to the next, besides the objects restored in place."""
+
+    episode: int  # the next episode to run (0-based)
+    env_steps: int
+    simulated_steps: int
+    wall_s: float  # training time so far
+    rows: list[dict]  # curve rows so far
+
+
+def _generators(parts: dict[str, Any]) -> dict[str, np.random.Generator]:
+    ctl, sel = parts["controller"], parts["selector"]
+    gens = {"episodes": parts["rng"], "exploration": ctl.rng, "uniform": ctl._uniform.rng,
+            "buffer": parts["buffer"].rng}
+    if isinstance(getattr(sel, "rng", None), np.random.Generator):
+        gens["selector"] = sel.rng
+    return gens
+
+
+def _tensors(parts: dict[str, Any]) -> tuple[dict[str, torch.Tensor], dict]:
+    learner, buffer, best = parts["learner"], parts["buffer"], parts["best"]
+    t = {f"net.{k}": v for k, v in learner.net.state_dict().items()}
+    t.update({f"target.{k}": v for k, v in learner.target.state_dict().items()})
+    opt = learner.opt.state_dict()
+    for i, st in opt["state"].items():
+        t.update({f"opt.{i}.{k}": v if torch.is_tensor(v) else torch.tensor(v) for k, v in st.items()})
+    for name, arr in zip(buffer.record._fields, buffer.arrays):
+        t[f"buffer.{name}"] = torch.from_numpy(np.ascontiguousarray(arr[:buffer.size]))
+    if best.best_state is not None:
+        t.update({f"best.{k}": v for k, v in best.best_state.items()})
+    t["torch_rng"] = torch.get_rng_state()
+    return {k: v.detach().cpu().contiguous() for k, v in t.items()}, opt["param_groups"]
+
+
+def save_checkpoint(run_dir: Path, identity: dict, state: RunState, parts: dict[str, Any]) -> Path:
+    """Write the run's state to ``run_dir/checkpoint`` (atomically: a temporary folder, then a rename)."""
+    final, tmp = Path(run_dir) / CHECKPOINT, Path(run_dir) / f".{CHECKPOINT}.tmp"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    tensors, groups = _tensors(parts)
+    save_file(tensors, str(tmp / "state.safetensors"))
+    best = parts["best"]
+    meta = {
+        "format": FORMAT, "identity": identity, "episode": state.episode, "env_steps": state.env_steps,
+        "simulated_steps": state.simulated_steps, "wall_s": state.wall_s, "rows": state.rows,
+        "updates": parts["learner"].updates, "buffer": {"size": parts["buffer"].size, "pos": parts["buffer"].pos},
+        "optimizer_groups": groups, "best": {"score": best.best_score, "episode": best.best_episode,
+                                              "kept": best.best_state is not None},
+        "generators": {k: g.bit_generator.state for k, g in _generators(parts).items()},
+    }
+    (tmp / "state.json").write_text(json.dumps(meta, default=float))
+    old = Path(run_dir) / f".{CHECKPOINT}.old"
+    if final.exists():
+        os.replace(final, old)
+    os.replace(tmp, final)
+    shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+def load_checkpoint(run_dir: Path, identity: dict, parts: dict[str, Any]) -> RunState | None:
+    """Restore ``parts`` in place from ``run_dir/checkpoint``; None if there is none. ConfigError if it was made
+    by another run (other seed, settings or algorithm)."""
+    path = Path(run_dir) / CHECKPOINT
+    if not (path / "state.json").is_file():
+        return None
+    meta = json.loads((path / "state.json").read_text())
+    if meta.get("format") != FORMAT or meta.get("identity") != json.loads(json.dumps(identity)):
+        raise ConfigError(f"{path} was written by another training run (other seed, settings or algorithm); "
+                          "remove it to train from the start")
+    t = load_file(str(path / "state.safetensors"))
+    learner, buffer, best = parts["learner"], parts["buffer"], parts["best"]
+    learner.net.load_state_dict({k[4:]: v for k, v in t.items() if k.startswith("net.")})
+    learner.target.load_state_dict({k[7:]: v for k, v in t.items() if k.startswith("target.")})
+    opt_state: dict[int, dict] = {}
+    for k, v in t.items():
+        if k.startswith("opt."):
+            _, i, name = k.split(".", 2)
+            opt_state.setdefault(int(i), {})[name] = v
+    learner.opt.load_state_dict({"state": opt_state, "param_groups": meta["optimizer_groups"]})
+    learner.updates = int(meta["updates"])
+    size = int(meta["buffer"]["size"])
+    for name, arr in zip(buffer.record._fields, buffer.arrays):
+        arr[:size] = t[f"buffer.{name}"].numpy()
+    buffer.size, buffer.pos = size, int(meta["buffer"]["pos"])
+    b = meta["best"]
+    best.best_score, best.best_episode = float(b["score"]), b["episode"]
+    best.best_state = {k[5:]: v for k, v in t.items() if k.startswith("best.")} if b["kept"] else None
+    for k, g in _generators(parts).items():
+        g.bit_generator.state = meta["generators"][k]
+    torch.set_rng_state(t["torch_rng"])
+    return RunState(int(meta["episode"]), int(meta["env_steps"]), int(meta["simulated_steps"]),
+                    float(meta["wall_s"]), list(meta["rows"]))
+
+
+def remove_checkpoint(run_dir: Path) -> None:
+    shutil.rmtree(Path(run_dir) / CHECKPOINT, ignore_errors=True)
