@@ -45,7 +45,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         forecast = None
         if args.policy == "static":
             forecast = forecast_distribution(scenario.groups, scenario.years(), args.forecast, g)
-        policy = make_baseline(args.policy, cfg, forecast, seed=args.seed)
+        policy = make_baseline(args.policy, cfg, forecast, seed=args.seed, scenario=scenario.name)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     result = simulate(scenario.floor(), policy, g, args.days, args.seed)
@@ -72,6 +72,23 @@ def print_run(result: RunResult, scenario: Scenario, as_json: bool, extra: dict 
     rows = [(str(i), d.to_dict()) for i, d in enumerate(result.days)]
     rows.append(("mean", result.mean()))
     print(format_table(rows))
+
+
+def _check_out(out: Path, force: bool) -> None:
+    """A finished model is not trained over without --force; a stopped run is continued from its checkpoint (and
+    its finished parts) unless --force starts it over."""
+    from chute_mapper.learning.model_io import read_manifest
+    from chute_mapper.learning.training.resume import CHECKPOINT
+
+    try:
+        read_manifest(out)
+        finished = True
+    except ModelError:
+        finished = False
+    if finished and not force:
+        raise UsageError(f"{out} already holds a finished model; give another --out, or --force to train it again")
+    if not force and any(p.name == CHECKPOINT for p in out.glob("**/")):
+        print(f"continuing the stopped run in {out} from its last checkpoint", flush=True)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -110,12 +127,13 @@ def cmd_train(args: argparse.Namespace) -> int:
         groups = parse_groups(args.groups, scenario)
         if args.algo == "drmarl" and args.group_selection is None:
             raise UsageError("--algo drmarl needs --group-selection cb|random|exhaustive")
+        _check_out(Path(args.out), args.force)
         run = run_job(TrainJob(
             args.algo, scenario, cfg, args.seed, Path(args.out), groups=groups, group_selection=args.group_selection,
             marl_model=Path(args.marl_model) if args.marl_model else None,
             cb_model=Path(args.cb_model) if args.cb_model else None,
             command=args.command_line, summary_days=args.summary_days, progress=not args.no_progress,
-            seed_transitions=seed_transitions, extra_manifest=extra,
+            seed_transitions=seed_transitions, extra_manifest=extra, resume=not args.force,
         ))
     except (ConfigError, ModelError) as exc:
         raise UsageError(str(exc)) from None
@@ -131,6 +149,15 @@ def cmd_train(args: argparse.Namespace) -> int:
         print(f"Q_CB on test days: mean abs error {ev['abs_error_pct']:.3f}% of a step's packages, "
               f"worst group found {100 * ev['argmin_hit_rate']:.1f}% of steps")
     return 0
+
+
+def _warn_if_not_worth_deploying(policy, path: Path) -> None:
+    from chute_mapper.learning.deployment import warning
+
+    manifest = getattr(policy, "manifest", None)
+    text = warning(manifest) if manifest is not None else None
+    if text:
+        print(f"chute-mapper: warning: {path}: {text}", file=sys.stderr, flush=True)
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -155,13 +182,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             raise UsageError(str(exc)) from None
         if spec == "default":
             pol.name = f"default ({pol.name})"
+        _warn_if_not_worth_deploying(pol, path)
         policies.append(pol)
     for name in [p for p in (args.policy or "").split(",") if p]:
         try:
             if name == "static":
                 policies.append(ForecastStaticPolicy(cfg, scenario.groups, scenario.years(), args.forecast))
             else:
-                policies.append(make_baseline(name, cfg, seed=seeds[0]))
+                policies.append(make_baseline(name, cfg, seed=seeds[0], scenario=scenario.name))
         except ValueError as exc:
             raise UsageError(str(exc)) from None
     if not policies:
@@ -335,6 +363,38 @@ def cmd_history(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_tune_reactive(args: argparse.Namespace) -> int:
+    from chute_mapper.learning.training.train import parse_groups
+    from chute_mapper.mapping.tuning import GRID, PLAIN, score, shipped_path, tune, write_tuned
+
+    scenario = _load_scenario(args.scenario)
+    try:
+        groups = parse_groups(args.groups, scenario)
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
+    best, scores = tune(scenario, groups, args.days, GRID, progress=lambda m: print(m, file=sys.stderr, flush=True))
+    plain = next((s for s in scores if s.params == PLAIN), None) or score(scenario, PLAIN, groups, args.days)
+    out = Path(args.out) if args.out else shipped_path(scenario.name)
+    write_tuned(out, scenario, best, plain, groups, args.days, GRID, args.command_line)
+    print(f"tried {len(scores)} settings of the reactive rule on {args.days} validation day(s) of "
+          f"{len(groups)} group(s)")
+    print(f"plain reactive: mean {100 * plain.mean:.2f}%, worst group {plain.worst_group} {100 * plain.worst:.2f}%")
+    print(f"tuned reactive: mean {100 * best.mean:.2f}%, worst group {best.worst_group} {100 * best.worst:.2f}% "
+          f"with {best.params.to_dict()}")
+    print(f"wrote {out}")
+    return 0
+
+
+def _add_tune_parser(sub) -> None:
+    u = sub.add_parser("tune-reactive", help="tune the reactive rule's knobs for the worst group on validation days")
+    u.add_argument("--scenario", default="simplified")
+    u.add_argument("--groups", default="all", help="training groups to tune on: all, yearN or a comma list")
+    u.add_argument("--days", type=int, default=2, help="validation days per group")
+    u.add_argument("--out", help="where to write the YAML (default: the shipped file the 'tuned_reactive' policy "
+                                 "reads, chute_mapper/mapping/tuned/<scenario>.yaml)")
+    u.set_defaults(func=cmd_tune_reactive)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="chute-mapper", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -367,6 +427,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--config", help="YAML file of training settings (overrides the scenario's defaults)")
     t.add_argument("--summary-days", type=int, default=2, help="test days per group for the manifest's evaluation")
     t.add_argument("--from-bags", help="train from recorded days: a bag, or a folder of bags (groups by SAA over them)")
+    t.add_argument("--force", action="store_true", help="train again into an --out that holds a finished model")
     t.add_argument("--grouping",
                    help="with --from-bags: YAML file mapping ISO dates to group labels (default: week number)")
     t.add_argument("--strict", action="store_true", help="with --from-bags: stop at the first bag that cannot be read")
@@ -392,6 +453,7 @@ def build_parser() -> argparse.ArgumentParser:
     h.add_argument("--dates-only", action="store_true", help="print only the picked dates, comma-separated")
     h.set_defaults(func=cmd_history)
 
+    _add_tune_parser(sub)
     b = sub.add_parser("bag", help="inspect or repair recorded bags")
     bs = b.add_subparsers(dest="bag_command", required=True)
     bi = bs.add_parser("info", help="topics, types, message counts and time range of a bag")
