@@ -84,3 +84,11 @@ def test_ray_and_serial_train_the_same_models_and_ray_binds_only_loopback(tmp_pa
     assert ray["sockets"], "no socket was seen while Ray ran"
     outside = [s for s in ray["sockets"] if s.split()[1].split(":")[0] not in LOOPBACK]
     assert not outside, f"sockets bound outside loopback: {outside}"
+
+
+def test_pending_jobs_start_biggest_first(tmp_path):
+    jobs = [EvalSpec(f"j{c}", "reactive", "simplified", (0,), 1, (c,), tmp_path / f"j{c}.json", cost=c)
+            for c in (1.0, 5.0, 3.0)]
+    lines = []
+    run_plan(Plan(jobs, tmp_path / "logs"), "serial", say=lines.append)
+    assert [line.split()[3] for line in lines if " running " in line] == ["j5.0", "j3.0", "j1.0"]
