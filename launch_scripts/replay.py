@@ -113,17 +113,17 @@ def connect_mapper(node, mapper: NodeProcess, info_text: str, stop: dict):
     from std_msgs.msg import String
 
     from sim_node import topics as T
+    from sim_node.node_runtime import publisher, subscription
 
     answers: dict = {}
-    node.create_publisher(String, T.FLOOR_INFO, T.qos(T.FLOOR_INFO)).publish(String(data=info_text))
-    pub = node.create_publisher(T.message_class(T.TYPES[T.FLOOR_STATE]), T.FLOOR_STATE, T.qos(T.FLOOR_STATE))
+    publisher(node, T.FLOOR_INFO).publish(String(data=info_text))
+    pub = publisher(node, T.FLOOR_STATE)
 
     def on_answer(msg):
         table = T.parse_table(msg, T.ASSIGNMENT_FIELDS)
         answers[T.step_day(table)[::-1]] = table["new_chutes"].astype(int)
 
-    sub = node.create_subscription(T.message_class(T.TYPES[T.ASSIGNMENT]), T.ASSIGNMENT, on_answer,
-                                   T.qos(T.ASSIGNMENT))
+    sub = subscription(node, T.ASSIGNMENT, on_answer)
     mapper.wait_ready(90)
     deadline = time.monotonic() + 30
     # our own endpoints matched, not just the graph: a state sent before the match would be lost

@@ -129,10 +129,11 @@ class Launcher:
         from std_srvs.srv import Trigger
 
         from sim_node import topics as T
+        from sim_node.node_runtime import subscription
 
         a, node = self.args, self.node
         for topic, sink in ((T.DAY_METRICS, self.metrics_msgs), (T.MAPPER_INFO, self.mapper_info)):
-            node.create_subscription(T.message_class(T.TYPES[topic]), topic, sink.append, T.qos(topic))
+            subscription(node, topic, sink.append)
         client = node.create_client(Trigger, T.START_DAY_SERVICE)
         self.spin_until(lambda: client.service_is_ready(), a.ready_timeout, "the simulator's start_day service")
         if not a.no_mapper:

@@ -29,7 +29,7 @@ from std_srvs.srv import Trigger
 from sim_node import topics as T
 from sim_node.config import ConfigError
 from sim_node.floor import FEATURE_NAMES
-from sim_node.node_runtime import StopFlag, node_process, run_main
+from sim_node.node_runtime import StopFlag, node_process, publisher, run_main, subscription
 from sim_node.scenario import Scenario
 from sim_node.session import DaySession, DaySource
 
@@ -65,13 +65,11 @@ class SimNode(Node):
         p = self.p
         self.days = DaySource(self.scenario, p["source"], p["group"], p["seed"], p["start_date"], p["history_dates"])
         self.session = DaySession(self.scenario.floor(), p["fallback"])
-        self.pub = {t: self.create_publisher(T.message_class(T.TYPES[t]), t, T.qos(t)) for t in PUBLISHED}
-        self.assignment_sub = self.create_subscription(
-            T.message_class(T.TYPES[T.ASSIGNMENT]), T.ASSIGNMENT, self.on_assignment, T.qos(T.ASSIGNMENT))
+        self.pub = {t: publisher(self, t) for t in PUBLISHED}
+        self.assignment_sub = subscription(self, T.ASSIGNMENT, self.on_assignment)
         self.create_service(Trigger, T.START_DAY_SERVICE, self.on_start_day)
         self.mapper_seen = False
-        self.create_subscription(
-            T.message_class(T.TYPES[T.MAPPER_INFO]), T.MAPPER_INFO, self.on_mapper_info, T.qos(T.MAPPER_INFO))
+        subscription(self, T.MAPPER_INFO, self.on_mapper_info)
         self.stop = StopFlag()  # main() replaces it with the one its signal handlers set
         self.day = -1  # index of the current (or last) day
         self.running = False

@@ -16,6 +16,8 @@ import rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from sim_node import topics as T
+
 N = TypeVar("N", bound=Node)
 
 
@@ -52,6 +54,16 @@ def node_process(name: str, factory: Callable[[], N], args=None, errors: tuple =
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def publisher(node: Node, topic: str, depth: int | None = None):
+    """A publisher on a contract topic, with the topic's message type and QoS (sim_node/topics.py)."""
+    return node.create_publisher(T.message_class(T.TYPES[topic]), topic, T.qos(topic, depth))
+
+
+def subscription(node: Node, topic: str, callback, depth: int | None = None, raw: bool = False):
+    """A subscription to a contract topic, with its message type and QoS; ``raw``: serialised bytes."""
+    return node.create_subscription(T.message_class(T.TYPES[topic]), topic, callback, T.qos(topic, depth), raw=raw)
 
 
 def run_main(name: str, body: Callable[[], int]) -> int:

@@ -130,7 +130,7 @@ class DaySession:
 
     def offer(self, day: int, step: int, new_chutes: np.ndarray, now: float) -> str:
         """An answer arrived at ``now``; returns its verdict (accepted / stale / duplicate)."""
-        if (day, step) in self._answered or (self.awaiting == (day, step) and self._answer is not None):
+        if (day, step) in self._answered:  # an accepted answer is recorded there at once
             self.counts["duplicate_assignments"] += 1
             return "duplicate"
         if self.awaiting != (day, step):

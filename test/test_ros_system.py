@@ -14,6 +14,7 @@ import pytest
 
 from conftest import DOMAIN, ROOT
 from launch_scripts.processes import NodeProcess, ros_env
+from sim_node.node_runtime import publisher, subscription
 
 pytestmark = pytest.mark.ros  # every test here starts real node processes talking over DDS
 
@@ -172,18 +173,8 @@ def test_killing_the_mapper_mid_day_falls_back_and_a_restarted_mapper_is_used_ag
 
     env = ros_env(DOMAIN, tmp_path / "ros_log")
     outcomes, metrics = [], []
-    s1 = ros.create_subscription(
-        T.message_class(T.TYPES[T.FLOOR_OUTCOME]),
-        T.FLOOR_OUTCOME,
-        lambda m: outcomes.append(T.parse_table(m)),
-        T.qos(T.FLOOR_OUTCOME),
-    )
-    s2 = ros.create_subscription(
-        T.message_class(T.TYPES[T.DAY_METRICS]),
-        T.DAY_METRICS,
-        lambda m: metrics.append(T.parse_day_metrics(m)),
-        T.qos(T.DAY_METRICS),
-    )
+    s1 = subscription(ros, T.FLOOR_OUTCOME, lambda m: outcomes.append(T.parse_table(m)))
+    s2 = subscription(ros, T.DAY_METRICS, lambda m: metrics.append(T.parse_day_metrics(m)))
     sim = _start(
         "sim",
         "sim_node",
@@ -228,18 +219,8 @@ def test_sigkill_of_the_recorder_loses_about_the_last_second_and_recover_repairs
 
     env = ros_env(DOMAIN, tmp_path / "ros_log")
     states, metrics = [], []
-    s1 = ros.create_subscription(
-        T.message_class(T.TYPES[T.FLOOR_STATE]),
-        T.FLOOR_STATE,
-        lambda m: states.append(time.monotonic()),
-        T.qos(T.FLOOR_STATE),
-    )
-    s2 = ros.create_subscription(
-        T.message_class(T.TYPES[T.DAY_METRICS]),
-        T.DAY_METRICS,
-        lambda m: metrics.append(m),
-        T.qos(T.DAY_METRICS),
-    )
+    s1 = subscription(ros, T.FLOOR_STATE, lambda m: states.append(time.monotonic()))
+    s2 = subscription(ros, T.DAY_METRICS, lambda m: metrics.append(m))
     bag = tmp_path / "bag"
     rec = _start("recorder", "recorder", {"output": str(bag)}, env, tmp_path)
     sim = _start(
@@ -331,7 +312,7 @@ def test_the_sim_ignores_stale_duplicate_and_infeasible_answers(ros, tmp_path):
     from sim_node import topics as T
 
     env = ros_env(DOMAIN, tmp_path / "ros_log")
-    pub = ros.create_publisher(T.message_class(T.TYPES[T.ASSIGNMENT]), T.ASSIGNMENT, T.qos(T.ASSIGNMENT))
+    pub = publisher(ros, T.ASSIGNMENT)
     metrics = []
 
     def answer(msg):
@@ -352,13 +333,8 @@ def test_the_sim_ignores_stale_duplicate_and_infeasible_answers(ros, tmp_path):
         else:
             send(step, zeros)
 
-    s1 = ros.create_subscription(T.message_class(T.TYPES[T.FLOOR_STATE]), T.FLOOR_STATE, answer, T.qos(T.FLOOR_STATE))
-    s2 = ros.create_subscription(
-        T.message_class(T.TYPES[T.DAY_METRICS]),
-        T.DAY_METRICS,
-        lambda m: metrics.append(T.parse_day_metrics(m)),
-        T.qos(T.DAY_METRICS),
-    )
+    s1 = subscription(ros, T.FLOOR_STATE, answer)
+    s2 = subscription(ros, T.DAY_METRICS, lambda m: metrics.append(T.parse_day_metrics(m)))
     sim = _start(
         "sim",
         "sim_node",

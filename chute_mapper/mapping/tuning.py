@@ -18,6 +18,7 @@ from typing import Callable, Sequence
 
 import yaml
 
+from chute_mapper.mapping.baselines import ReactivePolicy
 from chute_mapper.mapping.evaluation import evaluate, summarise
 from sim_node.config import ConfigError, load_yaml
 from sim_node.fallback import PLAIN, ReactiveParams
@@ -52,8 +53,6 @@ def grid_params(grid: dict[str, Sequence[float]] = GRID) -> list[ReactiveParams]
 
 def score(scenario: Scenario, params: ReactiveParams, groups: Sequence[int], days: int,
           seed: int = VALIDATION_SEED) -> Score:
-    from chute_mapper.mapping.baselines import ReactivePolicy
-
     res = evaluate(scenario.floor(), ReactivePolicy(scenario.config.floor, params), list(groups), days, [seed],
                    scenario.groups.labels)
     s = summarise(res)

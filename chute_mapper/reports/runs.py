@@ -14,15 +14,6 @@ from chute_mapper.sweep.jobs import Plan, TrainSpec
 from sim_node.scenario import Scenario
 
 
-def is_complete(path: Path) -> bool:
-    """A run is finished when its manifest reads back; anything unreadable is simply trained again."""
-    try:
-        read_manifest(path)
-        return True
-    except Exception:  # noqa: BLE001 - anything unreadable is simply trained again
-        return False
-
-
 class BuildLog:
     """Progress lines to stdout and <runs>/report.log, and the training time behind every run the build used."""
 

@@ -24,7 +24,7 @@ from chute_mapper.mapping.allocation import SOLVERS
 from sim_node import topics as T
 from sim_node.config import ConfigError
 from sim_node.errors import InputError
-from sim_node.node_runtime import node_process, run_main
+from sim_node.node_runtime import node_process, publisher, run_main, subscription
 
 PARAMS = {"model": "default", "solver": "dp", "torch_threads": 1}
 
@@ -51,14 +51,11 @@ class MapperNode(Node):
         self.policy: VDNPolicy | None = None
         self.fatal: str | None = None
         self.decisions = 0
-        self.pub_assign = self.create_publisher(
-            T.message_class(T.TYPES[T.ASSIGNMENT]), T.ASSIGNMENT, T.qos(T.ASSIGNMENT))
-        self.pub_latency = self.create_publisher(
-            T.message_class(T.TYPES[T.MAPPER_LATENCY]), T.MAPPER_LATENCY, T.qos(T.MAPPER_LATENCY))
-        self.pub_info = self.create_publisher(String, T.MAPPER_INFO, T.qos(T.MAPPER_INFO))
-        self.create_subscription(String, T.FLOOR_INFO, self.on_info, T.qos(T.FLOOR_INFO))
-        self.create_subscription(
-            T.message_class(T.TYPES[T.FLOOR_STATE]), T.FLOOR_STATE, self.on_state, T.qos(T.FLOOR_STATE))
+        self.pub_assign = publisher(self, T.ASSIGNMENT)
+        self.pub_latency = publisher(self, T.MAPPER_LATENCY)
+        self.pub_info = publisher(self, T.MAPPER_INFO)
+        subscription(self, T.FLOOR_INFO, self.on_info)
+        subscription(self, T.FLOOR_STATE, self.on_state)
 
     @property
     def ready(self) -> bool:

@@ -21,7 +21,7 @@ from rosgraph_msgs.msg import Clock
 from chute_mapper.bag.bagfile import BagError, BagWriter
 from chute_mapper.bag.recorded import bag_qos
 from sim_node import topics as T
-from sim_node.node_runtime import node_process, run_main
+from sim_node.node_runtime import node_process, run_main, subscription
 
 PARAMS = {"output": "", "topics": list(T.RECORDED), "flush_period_s": 1.0}
 
@@ -44,7 +44,7 @@ class RecorderNode(Node):
         self.received = {t: 0 for t in self.topics}
         for t in self.topics:
             depth = None if t in T.LATCHED else T.RECORDER_DEPTH
-            self.create_subscription(T.message_class(T.TYPES[t]), t, self._callback(t), T.qos(t, depth), raw=True)
+            subscription(self, t, self._callback(t), depth, raw=True)
         self.create_timer(float(self.get_parameter("flush_period_s").value), self.writer.flush)
         self.get_logger().info(f"recording {len(self.topics)} topics to {self.writer.path}")
 

@@ -177,10 +177,11 @@ def evaluate_cb(scenario: Scenario, cfg: TrainConfig, cb: BanditNet, policy_net:
         while not floor.done:
             a = controller.greedy(obs)
             pred = bandit_values(cb, obs.features(), a)
-            true = group_targets(floor, floor.step_all_groups(a), scale, cfg.gamma, value)
+            batched = floor.step_all_groups(a)
+            true = group_targets(floor, batched, scale, cfg.gamma, value)
             hour = int(obs.step * fcfg.step_minutes // 60)
             rows.append((hour, np.abs(pred - true), true, int(np.argmin(pred)), int(np.argmin(true))))
-            floor.step(a)
+            floor.commit(batched, floor.group)  # the day goes on under its own group (copy g is group g)
             obs = floor.observe()
     err = np.stack([r[1] for r in rows])
     true = np.stack([r[2] for r in rows])
