@@ -29,7 +29,7 @@ from std_srvs.srv import Trigger
 from sim_node import topics as T
 from sim_node.config import ConfigError
 from sim_node.floor import FEATURE_NAMES
-from sim_node.node_runtime import StopFlag, node_process, publisher, run_main, subscription
+from sim_node.node_runtime import StopFlag, node_process, parameters, publisher, run_main, subscription
 from sim_node.scenario import Scenario
 from sim_node.session import DaySession, DaySource
 
@@ -55,9 +55,7 @@ PUBLISHED = (T.CLOCK, T.FLOOR_INFO, T.FLOOR_STATE, T.FLOOR_INDUCTION, T.FLOOR_OU
 class SimNode(Node):
     def __init__(self):
         super().__init__("sim_node")
-        for k, v in PARAMS.items():
-            self.declare_parameter(k, v)
-        self.p = {k: self.get_parameter(k).value for k in PARAMS}
+        self.p = parameters(self, PARAMS)
         if self.p["mode"] not in ("lockstep", "realtime"):
             raise ConfigError(f"parameter mode must be lockstep or realtime, got {self.p['mode']!r}")
         self.scenario = Scenario.load(self.p["scenario"])

@@ -56,6 +56,13 @@ def node_process(name: str, factory: Callable[[], N], args=None, errors: tuple =
         rclpy.try_shutdown()
 
 
+def parameters(node: Node, defaults: dict) -> dict:
+    """Declare a node's parameters with their defaults; their values as given (params file, ``-p``)."""
+    for k, v in defaults.items():
+        node.declare_parameter(k, v)
+    return {k: node.get_parameter(k).value for k in defaults}
+
+
 def publisher(node: Node, topic: str, depth: int | None = None):
     """A publisher on a contract topic, with the topic's message type and QoS (sim_node/topics.py)."""
     return node.create_publisher(T.message_class(T.TYPES[topic]), topic, T.qos(topic, depth))

@@ -24,7 +24,7 @@ from chute_mapper.mapping.allocation import SOLVERS
 from sim_node import topics as T
 from sim_node.config import ConfigError
 from sim_node.errors import InputError
-from sim_node.node_runtime import node_process, publisher, run_main, subscription
+from sim_node.node_runtime import node_process, parameters, publisher, run_main, subscription
 
 PARAMS = {"model": "default", "solver": "dp", "torch_threads": 1}
 
@@ -42,9 +42,7 @@ def info_summary(path, manifest, solver: str, scenario_name: str) -> dict:
 class MapperNode(Node):
     def __init__(self):
         super().__init__("chute_mapper")
-        for k, v in PARAMS.items():
-            self.declare_parameter(k, v)
-        self.p = {k: self.get_parameter(k).value for k in PARAMS}
+        self.p = parameters(self, PARAMS)
         if self.p["solver"] not in SOLVERS:
             raise ConfigError(f"parameter solver must be dp or ortools, got {self.p['solver']!r}")
         set_torch_threads(self.p["torch_threads"])

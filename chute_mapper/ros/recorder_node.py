@@ -21,7 +21,7 @@ from rosgraph_msgs.msg import Clock
 from chute_mapper.bag.bagfile import BagError, BagWriter
 from chute_mapper.bag.recorded import bag_qos
 from sim_node import topics as T
-from sim_node.node_runtime import node_process, run_main, subscription
+from sim_node.node_runtime import node_process, parameters, run_main, subscription
 
 PARAMS = {"output": "", "topics": list(T.RECORDED), "flush_period_s": 1.0}
 
@@ -29,10 +29,9 @@ PARAMS = {"output": "", "topics": list(T.RECORDED), "flush_period_s": 1.0}
 class RecorderNode(Node):
     def __init__(self):
         super().__init__("recorder")
-        for k, v in PARAMS.items():
-            self.declare_parameter(k, v)
-        out = self.get_parameter("output").value or f"bags/recording_{dt.datetime.now().strftime('%Y%m%d_%H%M%S')}"
-        self.topics = list(self.get_parameter("topics").value)
+        p = parameters(self, PARAMS)
+        out = p["output"] or f"bags/recording_{dt.datetime.now().strftime('%Y%m%d_%H%M%S')}"
+        self.topics = list(p["topics"])
         unknown = [t for t in self.topics if t not in T.TYPES]
         if unknown:
             raise BagError(f"parameter topics: {unknown} are not in the topic contract ({', '.join(T.TYPES)})")
@@ -45,7 +44,7 @@ class RecorderNode(Node):
         for t in self.topics:
             depth = None if t in T.LATCHED else T.RECORDER_DEPTH
             subscription(self, t, self._callback(t), depth, raw=True)
-        self.create_timer(float(self.get_parameter("flush_period_s").value), self.writer.flush)
+        self.create_timer(float(p["flush_period_s"]), self.writer.flush)
         self.get_logger().info(f"recording {len(self.topics)} topics to {self.writer.path}")
 
     def _callback(self, topic: str):
