@@ -7,11 +7,14 @@ exact counts (test/test_session.py) instead of over DDS. An answer for (day, ste
 * ``accepted``: the first well-formed answer to the step being awaited;
 * ``stale``: for another day or step, or when no step is awaited;
 * ``duplicate``: a second answer to a step that already has one;
-* ``malformed``: it breaks the topic contract (counted as an infeasible assignment).
+* ``malformed``: it breaks the topic contract (it names no step that could be trusted).
 
-When the step closes, an accepted answer is applied if the floor finds it feasible (the floor validates it:
-once per step); otherwise (missing, or infeasible: over the budget, outside the action range) the
-fallback is applied: the reactive rule (``fallback: reactive``) or no new chutes (``none``).
+Each ignored message (stale, duplicate, malformed) is counted once, under its verdict. When the step closes,
+an accepted answer is applied if the floor finds it feasible (the floor validates it: once per step);
+otherwise the fallback is applied: the reactive rule (``fallback: reactive``) or no new chutes (``none``),
+and the step is counted once, under its cause (``CAUSES``): missing (no well-formed answer to it, also when
+only malformed or stale ones came) or infeasible (over the budget, outside the action range). So
+``fallback_steps`` is the sum of the per-cause counts.
 """
 
 from __future__ import annotations
@@ -29,7 +32,9 @@ from sim_node.seeds import day_seed
 
 FALLBACKS = ("reactive", "none")
 SOURCES = ("group", "history")
-COUNTS = ("stale_assignments", "duplicate_assignments", "infeasible_assignments", "missing_assignments")
+MESSAGE_COUNTS = ("stale_assignments", "duplicate_assignments", "malformed_assignments")  # one per ignored answer
+CAUSES = ("infeasible_assignments", "missing_assignments")  # one per fallback step
+COUNTS = MESSAGE_COUNTS + CAUSES
 
 
 @dataclass(frozen=True)
@@ -142,7 +147,8 @@ class DaySession:
         return "accepted"
 
     def offer_malformed(self) -> str:
-        self.counts["infeasible_assignments"] += 1
+        """A message that breaks the contract arrived: counted, and it answers no step (the sim keeps waiting)."""
+        self.counts["malformed_assignments"] += 1
         return "malformed"
 
     def close_step(self, obs: FloorObservation) -> AppliedStep:

@@ -188,10 +188,46 @@ def state_msg(obs: FloorObservation, day: int):
     return table_msg(STATE_FIELDS, cols, obs.cfg.n_destinations)
 
 
-def observation_from_table(table: Mapping[str, np.ndarray], cfg: FloorConfig) -> FloorObservation:
+FLOOR_WIDE_FIELDS = ("step", "day", "chutes_available")  # one value for the whole floor, repeated across the row
+COUNT_FIELDS = ("chutes_assigned", "recirculated_total", "recirculated_last", "vehicle_load", "steps_to_departure")
+
+
+def _check_range(table: Mapping[str, np.ndarray], name: str, low: int, high: int | None, why: str = "") -> None:
+    row = table[name]
+    bad = (row < low) if high is None else (row < low) | (row > high)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        allowed = f">= {low}" if high is None else f"in {low}..{high}"
+        raise TopicError(f"floor state field {name} is {int(row[i])} at destination {i}; it must be {allowed}{why}")
+
+
+def validate_state(table: Mapping[str, np.ndarray], cfg: FloorConfig) -> None:
+    """Raise TopicError, naming the field and the bad value, when a state table breaks the contract or the floor."""
     n = len(table["step"])
     if n != cfg.n_destinations:
         raise TopicError(f"floor state has {n} destinations, the floor info says {cfg.n_destinations}")
+    for name in FLOOR_WIDE_FIELDS:
+        row = table[name]
+        differs = np.flatnonzero(row != row[0])
+        if differs.size:
+            i = int(differs[0])
+            raise TopicError(f"floor state field {name} must be the same for every destination: "
+                             f"{int(row[0])} at destination 0, {int(row[i])} at destination {i}")
+    _check_range(table, "step", 0, cfg.n_steps - 1, f" (the day has {cfg.n_steps} steps)")
+    _check_range(table, "day", 0, None)
+    _check_range(table, "chutes_available", 0, cfg.n_chutes, f" (the floor has {cfg.n_chutes} chutes)")
+    for name in COUNT_FIELDS:
+        _check_range(table, name, 0, None)
+    _check_range(table, "closed", 0, 1)
+    assigned, available = int(table["chutes_assigned"].astype(np.int64).sum()), int(table["chutes_available"][0])
+    if assigned + available != cfg.n_chutes:
+        raise TopicError(f"floor state field chutes_available is {available} and chutes_assigned sum to {assigned}: "
+                         f"together they must be the floor's {cfg.n_chutes} chutes")
+
+
+def observation_from_table(table: Mapping[str, np.ndarray], cfg: FloorConfig) -> FloorObservation:
+    """The observation in a state table, after ``validate_state`` (TopicError if the table breaks it)."""
+    validate_state(table, cfg)
     return FloorObservation(
         cfg=cfg,
         step=int(table["step"][0]),
@@ -236,7 +272,16 @@ def parse_floor_info(text: str) -> dict[str, Any]:
 
 
 def scenario_from_info(info: Mapping[str, Any]) -> ScenarioConfig:
-    return from_mapping(ScenarioConfig, {**info["scenario"]["config"], "source": "/floor/info"}, "/floor/info")
+    """The scenario in a parsed floor info; TopicError names a missing key (ConfigError: a bad config)."""
+    scenario = info.get("scenario")
+    if not isinstance(scenario, dict):
+        what = "has no 'scenario' key" if scenario is None else f"has 'scenario' = {scenario!r}, not a mapping"
+        raise TopicError(f"floor info {what}; it must carry scenario.name, scenario.digest and scenario.config")
+    config = scenario.get("config")
+    if not isinstance(config, dict):
+        what = "has no 'config' key" if config is None else f"has 'config' = {config!r}, not a mapping"
+        raise TopicError(f"floor info's scenario {what}; it must carry the scenario's full config")
+    return from_mapping(ScenarioConfig, {**config, "source": "/floor/info"}, "/floor/info")
 
 
 # ---------------------------------------------------------------------------------------------- metrics
@@ -272,6 +317,7 @@ METRIC_TYPES = {
         "seed",
         "stale_assignments",
         "duplicate_assignments",
+        "malformed_assignments",
         "infeasible_assignments",
         "missing_assignments",
     )

@@ -8,7 +8,7 @@ from chute_mapper.mapping.runner import run_day
 from sim_node.config import ConfigError
 from sim_node.fallback import reactive_action
 from sim_node.scenario import Scenario
-from sim_node.session import DaySession, DaySource
+from sim_node.session import CAUSES, DaySession, DaySource
 
 
 @pytest.fixture(scope="module")
@@ -38,8 +38,8 @@ def test_answers_are_accepted_stale_or_duplicate_with_exact_counts(simplified):
     assert not applied.used_fallback and applied.cause is None
     np.testing.assert_array_equal(applied.action, zeros)
     assert session.offer(0, 0, zeros, now=2.0) == "duplicate"  # an answer to a closed step
-    assert session.counts == {"stale_assignments": 3, "duplicate_assignments": 2, "infeasible_assignments": 1,
-                              "missing_assignments": 0}
+    assert session.counts == {"stale_assignments": 3, "duplicate_assignments": 2, "malformed_assignments": 1,
+                              "infeasible_assignments": 0, "missing_assignments": 0}
     assert session.fallback_steps == 0
     assert session.round_trips_ms == pytest.approx([250.0])
 
@@ -59,6 +59,41 @@ def test_missing_and_infeasible_answers_apply_the_reactive_fallback(simplified):
     assert applied.cause == "infeasible_assignments" and "budget" in applied.reason
     assert session.counts["missing_assignments"] == 1 and session.counts["infeasible_assignments"] == 1
     assert session.fallback_steps == 2
+
+
+def test_each_fallback_step_is_counted_once_under_one_cause(simplified):
+    """A day of malformed, stale, infeasible, missing and good answers: every ignored message is counted once
+    under its verdict, every fallback step once under its cause, and fallback_steps is the sum of the causes."""
+    session, info, obs = _session(simplified)
+    cfg = simplified.config.floor
+    zeros = np.zeros(cfg.n_destinations, dtype=np.int64)
+    over = np.full(cfg.n_destinations, cfg.action_max, dtype=np.int64)  # far over the budget
+    causes = []
+    while not session.floor.done:
+        t = obs.step
+        session.open_step(t, now=0.0)
+        if t % 5 == 0:  # only a malformed answer: the sim keeps waiting, the step is missing
+            assert session.offer_malformed() == "malformed"
+        elif t % 5 == 1:  # only a stale answer (another step): missing
+            assert session.offer(0, t + 3, zeros, now=0.001) == "stale"
+        elif t % 5 == 2:  # malformed, then an infeasible answer: infeasible
+            session.offer_malformed()
+            assert session.offer(0, t, over, now=0.001) == "accepted"
+        elif t % 5 == 3:  # nothing: missing
+            pass
+        else:  # malformed, then a good answer: applied, no fallback
+            session.offer_malformed()
+            assert session.offer(0, t, zeros, now=0.001) == "accepted"
+        applied = session.close_step(obs)
+        causes.append(applied.cause)
+        obs = session.floor.observe()
+    assert cfg.n_steps == 10
+    assert causes == ["missing_assignments", "missing_assignments", "infeasible_assignments", "missing_assignments",
+                      None] * 2
+    assert session.counts == {"stale_assignments": 2, "duplicate_assignments": 0, "malformed_assignments": 6,
+                              "infeasible_assignments": 2, "missing_assignments": 6}
+    assert session.fallback_steps == 8 == sum(session.counts[c] for c in CAUSES)
+    assert session.floor.metrics(fallback_steps=session.fallback_steps).fallback_steps == 8
 
 
 def test_fallback_none_applies_no_new_chutes(simplified):

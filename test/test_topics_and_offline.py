@@ -81,6 +81,80 @@ def test_tables_that_break_the_contract_are_named(large_scale, simplified):
         T.observation_from_table(T.parse_table(T.state_msg(obs, 0)), large_scale.config.floor)
 
 
+def _state_after_one_step(scenario):
+    """A state table (field -> row) of a floor that has assigned some chutes."""
+    floor = scenario.floor()
+    floor.reset(0, 3)
+    floor.step((np.arange(scenario.config.floor.n_destinations) < 4).astype(np.int64))  # a chute each for 0-3
+    obs = floor.observe()
+    assert obs.chutes_assigned.sum() == 4
+    return {k: v.copy() for k, v in T.parse_table(T.state_msg(obs, 2), T.STATE_FIELDS).items()}
+
+
+def _set_row(value):
+    def change(table):
+        table["chutes_assigned"][:] = 0  # keep the chute total consistent for budget changes
+        table["chutes_available"][:] = value
+    return change
+
+
+def _set(field, index, value):
+    def change(table):
+        table[field][index] = value
+    return change
+
+
+def _set_all(field, value):
+    def change(table):
+        table[field][:] = value
+    return change
+
+
+# (what is wrong, how to break a good state, what the error must say); the simplified floor: 20 destinations,
+# 10 chutes, 10 steps
+BAD_STATES = [
+    ("negative budget", _set_row(-5), "chutes_available is -5 at destination 0; it must be in 0..10"),
+    ("budget over the floor's chutes", _set_row(11), "chutes_available is 11 at destination 0; it must be in 0..10"),
+    ("budget not constant", lambda t: _set("chutes_available", 3, t["chutes_available"][0] + 1)(t),
+     "chutes_available must be the same for every destination: .* at destination 3"),
+    ("step not constant", _set("step", 7, 4), "step must be the same for every destination: 1 at destination 0, 4"),
+    ("step -1", _set_all("step", -1), "step is -1 at destination 0; it must be in 0..9"),
+    ("step past the day", _set_all("step", 500), "step is 500 at destination 0; it must be in 0..9"),
+    ("day -3", _set_all("day", -3), "day is -3 at destination 0; it must be >= 0"),
+    ("closed 2", _set("closed", 5, 2), "closed is 2 at destination 5; it must be in 0..1"),
+    ("negative recirculation", _set("recirculated_total", 2, -1), "recirculated_total is -1 at destination 2"),
+    ("negative last recirculation", _set("recirculated_last", 2, -4), "recirculated_last is -4 at destination 2"),
+    ("negative load", _set("vehicle_load", 9, -7), "vehicle_load is -7 at destination 9"),
+    ("negative steps to departure", _set("steps_to_departure", 0, -2), "steps_to_departure is -2 at destination 0"),
+    ("negative chutes", _set("chutes_assigned", 1, -1), "chutes_assigned is -1 at destination 1"),
+    ("chutes do not add up", lambda t: _set("chutes_assigned", 0, t["chutes_assigned"][0] + 1)(t),
+     "chutes_available is .* and chutes_assigned sum to .*: together they must be the floor's 10 chutes"),
+]
+
+
+@pytest.mark.parametrize("what, change, error", BAD_STATES, ids=[c[0] for c in BAD_STATES])
+def test_a_state_that_breaks_the_contract_or_the_floor_is_refused_naming_field_and_value(
+        simplified, what, change, error):
+    cfg = simplified.config.floor
+    table = _state_after_one_step(simplified)
+    T.observation_from_table(table, cfg)  # the good state passes
+    change(table)
+    with pytest.raises(T.TopicError, match=error):
+        T.observation_from_table(table, cfg)
+
+
+def test_a_floor_info_without_its_scenario_names_the_missing_key(simplified):
+    good = yaml.safe_load(T.floor_info_text(simplified.config, FEATURE_NAMES, simplified.groups.labels, {}))
+    no_scenario = {k: v for k, v in good.items() if k != "scenario"}
+    with pytest.raises(T.TopicError, match="floor info has no 'scenario' key"):
+        T.scenario_from_info(T.parse_floor_info(yaml.safe_dump(no_scenario)))
+    with pytest.raises(T.TopicError, match="'scenario' = 'simplified', not a mapping"):
+        T.scenario_from_info({**good, "scenario": "simplified"})
+    no_config = {**good, "scenario": {k: v for k, v in good["scenario"].items() if k != "config"}}
+    with pytest.raises(T.TopicError, match="scenario has no 'config' key"):
+        T.scenario_from_info(no_config)
+
+
 def test_floor_info_carries_the_whole_scenario(large_scale):
     text = T.floor_info_text(large_scale.config, FEATURE_NAMES, large_scale.groups.labels, {"seed": 1})
     info = T.parse_floor_info(text)

@@ -4,13 +4,16 @@ A thin adapter: it learns the floor from ``/floor/info`` (latched), loads the mo
 directory, or ``default``: the shipped model for the floor's scenario) and refuses to start, with a
 message naming both sides, if the model does not fit that floor. Then, for every ``/floor/state``, it
 computes Q' for every destination, solves the integer program (``solver``: ``dp`` or ``ortools``) and
-publishes the assignment for that (day, step) and its decision latency.
+publishes the assignment for that (day, step) and its decision latency. A state that breaks the contract or
+the floor (docs/topics.md, "What the mapper refuses") is refused with its reason in the log and counted
+(``refused``); the simulator then applies its fallback for that step. A floor info it cannot use is fatal.
 """
 
 from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
 
 import rclpy
 import yaml
@@ -18,11 +21,11 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from chute_mapper.learning.deployment import warning as deployment_warning
-from chute_mapper.learning.learned_policy import VDNPolicy, set_torch_threads
+from chute_mapper.learning.learned_policy import Decision, VDNPolicy, set_torch_threads
 from chute_mapper.learning.model_io import resolve_model
-from chute_mapper.mapping.allocation import SOLVERS
+from chute_mapper.mapping.allocation import SOLVERS, AllocationError
 from sim_node import topics as T
-from sim_node.config import ConfigError
+from sim_node.config import ConfigError, ScenarioConfig
 from sim_node.errors import InputError
 from sim_node.node_runtime import node_process, parameters, publisher, run_main, subscription
 
@@ -39,6 +42,24 @@ def info_summary(path, manifest, solver: str, scenario_name: str) -> dict:
     return summary
 
 
+def floor_policy(info_text: str, model: str, solver: str) -> tuple[ScenarioConfig, Path, VDNPolicy]:
+    """The floor a ``/floor/info`` text describes and the policy that serves it.
+
+    Raises InputError (TopicError, ConfigError, ModelError) naming what is wrong: the mapper cannot start."""
+    scenario = T.scenario_from_info(T.parse_floor_info(info_text))
+    path = resolve_model(model, scenario.name)
+    return scenario, path, VDNPolicy.load(path, scenario.floor, solver)
+
+
+def decide_state(policy: VDNPolicy, msg) -> tuple[int, int, Decision]:
+    """(step, day, decision) for one ``/floor/state`` message; TopicError, naming the field and the value,
+    when the state breaks the contract or the floor."""
+    table = T.parse_table(msg, T.STATE_FIELDS)
+    obs = T.observation_from_table(table, policy.cfg)
+    step, day = T.step_day(table)
+    return step, day, policy.decide(obs)
+
+
 class MapperNode(Node):
     def __init__(self):
         super().__init__("chute_mapper")
@@ -49,6 +70,7 @@ class MapperNode(Node):
         self.policy: VDNPolicy | None = None
         self.fatal: str | None = None
         self.decisions = 0
+        self.refused = 0  # floor states refused (they break the contract or the floor)
         self.pub_assign = publisher(self, T.ASSIGNMENT)
         self.pub_latency = publisher(self, T.MAPPER_LATENCY)
         self.pub_info = publisher(self, T.MAPPER_INFO)
@@ -61,9 +83,7 @@ class MapperNode(Node):
 
     def on_info(self, msg: String) -> None:
         try:
-            scenario = T.scenario_from_info(T.parse_floor_info(msg.data))
-            path = resolve_model(self.p["model"], scenario.name)
-            policy = VDNPolicy.load(path, scenario.floor, self.p["solver"])
+            scenario, path, policy = floor_policy(msg.data, self.p["model"], self.p["solver"])
         except InputError as exc:  # TopicError, ConfigError, ModelError
             self.fatal = str(exc)
             return
@@ -87,15 +107,13 @@ class MapperNode(Node):
         if not self.ready:
             return
         try:
-            table = T.parse_table(msg, T.STATE_FIELDS)
-            obs = T.observation_from_table(table, self.policy.cfg)
-        except T.TopicError as exc:
-            self.get_logger().error(f"ignoring a floor state that breaks the contract: {exc}")
+            step, day, decision = decide_state(self.policy, msg)
+        except (T.TopicError, AllocationError) as exc:  # AllocationError: the solver cannot take it (a non-finite Q')
+            self.refused += 1
+            self.get_logger().error(f"refusing a floor state ({self.refused} refused so far): {exc}")
             return
-        step, day = T.step_day(table)
-        decision = self.policy.decide(obs)
-        self.pub_assign.publish(T.table_msg(
-            T.ASSIGNMENT_FIELDS, {"step": step, "day": day, "new_chutes": decision.action}, obs.cfg.n_destinations))
+        answer = {"step": step, "day": day, "new_chutes": decision.action}
+        self.pub_assign.publish(T.table_msg(T.ASSIGNMENT_FIELDS, answer, self.policy.cfg.n_destinations))
         self.decisions += 1
         lat = {"step": step, "day": day, "latency_ms": 1e3 * (time.perf_counter() - t0),
                "qnet_ms": decision.qnet_ms, "solve_ms": decision.solve_ms}

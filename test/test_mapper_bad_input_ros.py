@@ -1,0 +1,131 @@
+"""A real mapper_node process fed bad input over DDS by this test (in the sim's place): a bad floor state is
+refused and counted and the mapper keeps serving; a floor info without its scenario, or a model with a NaN weight,
+ends it with status 3 and one error naming the problem."""
+
+from __future__ import annotations
+
+import shutil
+import threading
+import time
+
+import numpy as np
+import pytest
+import yaml
+from safetensors.torch import load_file, save_file
+
+from conftest import DOMAIN
+from launch_scripts.processes import NodeProcess, ros_env
+from sim_node import topics as T
+from sim_node.floor import FEATURE_NAMES
+from sim_node.node_runtime import publisher, subscription
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture(scope="module")
+def ros():
+    """An rclpy node of the test process, spun in a background thread."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    rclpy.init()
+    node = rclpy.create_node("test_bad_input")
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            ex.spin_once(timeout_sec=0.05)
+
+    th = threading.Thread(target=spin, daemon=True)
+    th.start()
+    yield node
+    stop.set()
+    th.join(2)
+    ex.remove_node(node)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def _wait(cond, timeout, what):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return
+        time.sleep(0.02)
+    raise TimeoutError(f"timed out after {timeout} s waiting for {what}")
+
+
+def _info(scenario) -> dict:
+    return yaml.safe_load(T.floor_info_text(scenario.config, FEATURE_NAMES, scenario.groups.labels, {}))
+
+
+def _publish_info(ros, info: dict):
+    from std_msgs.msg import String
+
+    pub = publisher(ros, T.FLOOR_INFO)  # latched: the mapper gets it when it joins
+    pub.publish(String(data=yaml.safe_dump(info, sort_keys=False)))
+    return pub
+
+
+def _mapper(model, tmp_path):
+    return NodeProcess.node("mapper", "mapper_node", {"model": model}, ros_env(DOMAIN, tmp_path / "ros_log"),
+                            tmp_path)
+
+
+def test_a_bad_floor_state_is_refused_and_counted_and_the_mapper_keeps_serving(ros, tmp_path, simplified):
+    answers = []
+    info_pub = _publish_info(ros, _info(simplified))
+    state_pub = publisher(ros, T.FLOOR_STATE)
+    sub = subscription(ros, T.ASSIGNMENT, lambda m: answers.append(T.step_day(T.parse_table(m))))
+    mapper = _mapper("default", tmp_path)
+    try:
+        mapper.wait_ready(60)
+        _wait(lambda: state_pub.get_subscription_count() >= 1 and sub.get_publisher_count() >= 1, 30,
+              "the mapper's endpoints")
+        obs = simplified.floor().reset(0, 1)
+        bad = T.parse_table(T.state_msg(obs, 0), T.STATE_FIELDS)
+        bad["chutes_available"] = np.full(20, -5, dtype=np.int32)
+        state_pub.publish(T.table_msg(T.STATE_FIELDS, bad, 20))  # was: AllocationError, the mapper died
+        state_pub.publish(T.state_msg(obs, 1))
+        _wait(lambda: len(answers) >= 1, 30, "the answer to the good state")
+        time.sleep(0.5)  # an answer to the bad state would have come by now
+        alive = mapper.returncode is None
+    finally:
+        code = mapper.stop()
+        for ent in (info_pub, state_pub):
+            ros.destroy_publisher(ent)
+        ros.destroy_subscription(sub)
+    assert alive, mapper.output()
+    assert answers == [(0, 1)]
+    out = mapper.output()
+    assert "refusing a floor state (1 refused so far): floor state field chutes_available is -5" in out, out
+    assert "Traceback" not in out and code == 0
+
+
+@pytest.mark.parametrize("case", ["no scenario in the floor info", "a NaN weight"])
+def test_an_unusable_floor_info_or_model_ends_the_mapper_with_one_clear_error(ros, tmp_path, simplified, case):
+    info, model = _info(simplified), "default"
+    if case == "a NaN weight":
+        model = tmp_path / "nan_model"
+        from chute_mapper.learning.model_io import resolve_model
+
+        shutil.copytree(resolve_model("default", "simplified"), model)
+        tensors = load_file(str(model / "weights.safetensors"))
+        name = next(k for k, v in tensors.items() if v.is_floating_point())
+        tensors[name].view(-1)[0] = float("nan")
+        save_file(tensors, str(model / "weights.safetensors"))
+        expected = f"mapper_node: error: {model / 'weights.safetensors'}: tensor '{name}' has 1 non-finite"
+    else:
+        del info["scenario"]
+        expected = "mapper_node: error: floor info has no 'scenario' key"
+    info_pub = _publish_info(ros, info)
+    mapper = _mapper(str(model), tmp_path)
+    try:
+        mapper.proc.wait(60)
+    finally:
+        code = mapper.stop()
+        ros.destroy_publisher(info_pub)
+    out = mapper.output()
+    assert code == 3 and expected in out and "READY" not in out and "Traceback" not in out, out
