@@ -1,6 +1,6 @@
 """Training wall time per method: simplified (300 episodes) and large-scale (a short run, scaled).
 
-Run: .venv/bin/python bench/training.py [--large-episodes 20]
+Run: .venv/bin/python bench/training.py [--large-episodes 20] [--throughput-only]
 Goals (issue 3), on this machine: simplified DRMARL (Q_CB) under 120 s; large-scale DRMARL (Q_CB) 200
 episodes under 30 minutes. The paper's figures: simplified DRMARL with Q_CB under 300 s against at least
 2,900 s for exhaustive search; about 924 hours on 64 vCPUs for exhaustive large-scale training.
@@ -64,11 +64,41 @@ def bench(name: str, episodes: int, cb_episodes: int, scale_to: int | None) -> N
           f"({ex.simulated_steps} vs {marl.env_steps}): the cost a slow simulator would multiply")
 
 
+# issue 10's lockstep settings (docs/learning_ablation.md, "Issue 10's levers"): 16 days at once, one update
+# of 256 transitions per 16 environment steps (16 sampled transitions per step instead of 64)
+LOCKSTEP = {"n_envs": 16, "train_every": 16, "batch_size": 256}
+
+
+def throughput(episodes: int) -> None:
+    """Environment steps and gradient updates per second on the large floor (MARL, all groups), sequential
+    days with the default settings against days in lockstep, measured one after the other in this run."""
+    sc = Scenario.load("large_scale")
+    base = default_train_config("large_scale").with_overrides(episodes=episodes, eval_every=0, checkpoint_every=0,
+                                                                learning_starts=sc.config.floor.n_steps)
+    allg = list(range(len(sc.groups)))
+    print(f"large_scale training throughput ({episodes} episodes each, MARL on all groups, learning from step 133)")
+    rates = {}
+    for label, kw in (("sequential (defaults)", {}), ("lockstep " + str(LOCKSTEP), LOCKSTEP)):
+        cfg = base.with_overrides(**kw)
+        res, t = timed(lambda cfg=cfg: train_vdn(sc, cfg, EpisodeGroups(allg), 0, progress=False))
+        rates[label] = (res.env_steps / t, res.updates / t, res.updates * cfg.batch_size / t)
+        s, u, x = rates[label]
+        print(f"  {label:<62s} {s:7.1f} env steps/s {u:6.1f} updates/s {x:7.0f} sampled transitions/s")
+    (s0, u0, x0), (s1, u1, x1) = rates.values()
+    print(f"  lockstep / sequential: env steps {s1 / s0:.2f} x, updates {u1 / u0:.2f} x, sampled transitions "
+          f"{x1 / x0:.2f} x")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--simplified-episodes", type=int, default=300)
     p.add_argument("--large-episodes", type=int, default=20)
+    p.add_argument("--throughput-episodes", type=int, default=16)
+    p.add_argument("--throughput-only", action="store_true", help="only the large floor's steps/s and updates/s")
     args = p.parse_args()
+    throughput(args.throughput_episodes)
+    if args.throughput_only:
+        return
     bench("simplified", args.simplified_episodes, default_train_config("simplified").cb.episodes, None)
     print("  goal: DRMARL (Q_CB) under 120 s; paper: under 300 s (Q_CB) vs at least 2,900 s (exhaustive)")
     large = default_train_config("large_scale")

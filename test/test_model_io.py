@@ -1,7 +1,9 @@
 import json
+import shutil
 
 import pytest
 import torch
+from safetensors.torch import load_file, save_file
 
 from chute_mapper.learning.learned_policy import VDNPolicy, load_policy
 from chute_mapper.learning.model_io import (
@@ -78,6 +80,25 @@ def test_missing_and_corrupt_files_get_clear_errors(tmp_path, simplified):
     (path / "manifest.json").unlink()
     with pytest.raises(ModelError, match="manifest.json is missing"):
         read_manifest(path)
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), float("-inf")])
+def test_a_model_with_non_finite_weights_is_refused_at_load_naming_file_and_tensor(tmp_path, simplified, bad):
+    """The shipped simplified model, copied, with one weight made NaN or infinite: it must not load (it would
+    announce itself ready and then fail at the first state)."""
+    path = tmp_path / "model"
+    shutil.copytree(resolve_model("default", "simplified"), path)
+    weights = path / "weights.safetensors"
+    tensors = load_file(str(weights))
+    name = sorted(k for k, v in tensors.items() if v.is_floating_point())[-1]
+    tensors[name].view(-1)[1] = bad
+    save_file(tensors, str(weights))
+    with pytest.raises(ModelError) as exc:
+        load_model(path, simplified.config.floor)
+    assert str(weights) in str(exc.value) and f"tensor '{name}'" in str(exc.value)
+    assert "1 non-finite value(s)" in str(exc.value)
+    with pytest.raises(ModelError, match="non-finite"):
+        VDNPolicy.load(path, simplified.config.floor)  # what the mapper loads
 
 
 def test_weights_that_do_not_match_the_manifest_are_refused(tmp_path, simplified):

@@ -11,6 +11,7 @@ import torch
 
 from chute_mapper.learning.manifest import Manifest
 from chute_mapper.learning.model_io import LoadedModel, load_group_specific, load_model, read_manifest
+from chute_mapper.learning.observation import Observation
 from chute_mapper.learning.qnet import SharedQNet, q_values
 from chute_mapper.mapping.allocation import allocate
 from chute_mapper.mapping.policy import Policy
@@ -28,9 +29,11 @@ class Decision:
 
 
 class VDNPolicy(Policy):
-    def __init__(self, net: SharedQNet, cfg: FloorConfig, solver: str = "dp", name: str = "vdn"):
+    def __init__(self, net: SharedQNet, cfg: FloorConfig, solver: str = "dp", name: str = "vdn",
+                 observation: Observation | None = None):
         self.net = net.eval()
         self.cfg = cfg
+        self.observation = observation or Observation()
         self.solver = solver
         self.name = name
         self.manifest: Manifest | None = None  # set when loaded from a model directory
@@ -38,7 +41,7 @@ class VDNPolicy(Policy):
     @staticmethod
     def load(path: str | Path, cfg: FloorConfig, solver: str = "dp") -> "VDNPolicy":
         m: LoadedModel = load_model(path, cfg, kind="vdn")
-        policy = VDNPolicy(m.net, cfg, solver, name=m.manifest.name)
+        policy = VDNPolicy(m.net, cfg, solver, name=m.manifest.name, observation=m.observation)
         policy.manifest = m.manifest
         return policy
 
@@ -47,7 +50,7 @@ class VDNPolicy(Policy):
 
     def decide(self, obs: FloorObservation) -> Decision:
         t0 = time.perf_counter()
-        q = self.q_values(obs.features())
+        q = self.q_values(self.observation.features(obs))
         t1 = time.perf_counter()
         action = allocate(q, obs.budget, self.solver)
         return Decision(action, 1e3 * (t1 - t0), 1e3 * (time.perf_counter() - t1))
@@ -67,7 +70,8 @@ class GroupSpecificPolicy(Policy):
     @staticmethod
     def load(path: str | Path, cfg: FloorConfig, solver: str = "dp") -> "GroupSpecificPolicy":
         manifest, loaded = load_group_specific(path, cfg)
-        members = {g: VDNPolicy(m.net, cfg, solver, name=f"group {g + 1}") for g, m in loaded.items()}
+        members = {g: VDNPolicy(m.net, cfg, solver, name=f"group {g + 1}", observation=m.observation)
+                   for g, m in loaded.items()}
         return GroupSpecificPolicy(members, name=manifest.name)
 
     def reset(self, seed, group=None) -> None:

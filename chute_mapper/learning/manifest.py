@@ -34,8 +34,9 @@ class FloorSignature:
     action_max: int
 
     @staticmethod
-    def of(cfg: FloorConfig) -> "FloorSignature":
-        return FloorSignature(cfg.n_destinations, tuple(FEATURE_NAMES), 0, cfg.action_max)
+    def of(cfg: FloorConfig, observation: tuple[str, ...] = tuple(FEATURE_NAMES)) -> "FloorSignature":
+        """``observation``: the feature names of the model's observation set (learning/observation.py)."""
+        return FloorSignature(cfg.n_destinations, tuple(observation), 0, cfg.action_max)
 
     def to_dict(self) -> dict[str, Any]:
         return {"n_agents": self.n_agents, "observation": list(self.observation), "action_min": self.action_min,

@@ -22,8 +22,9 @@ from safetensors.torch import load_file, save_file
 
 from chute_mapper import __version__
 from chute_mapper.learning.manifest import FORMAT, FloorSignature, Manifest, ModelError
+from chute_mapper.learning.observation import Observation
 from chute_mapper.learning.qnet import BanditNet, SharedQNet
-from sim_node.config import FloorConfig
+from sim_node.config import ConfigError, FloorConfig
 
 WEIGHTS = "weights.safetensors"
 MANIFEST = "manifest.json"
@@ -44,8 +45,8 @@ def code_version() -> dict[str, Any]:
     return {"package": __version__, "git_commit": commit, "git_dirty": dirty}
 
 
-def floor_signature(cfg: FloorConfig) -> dict[str, Any]:
-    return FloorSignature.of(cfg).to_dict()
+def floor_signature(cfg: FloorConfig, observation: Observation | None = None) -> dict[str, Any]:
+    return FloorSignature.of(cfg, (observation or Observation()).names).to_dict()
 
 
 def _write_manifest(path: Path, full: dict[str, Any]) -> None:
@@ -91,7 +92,12 @@ def read_manifest(path: str | Path) -> Manifest:
 
 def check_fits(manifest: Manifest, cfg: FloorConfig, where: str) -> None:
     """Raise ModelError naming both sides when the model was made for another kind of floor."""
-    have, want = manifest.floor, FloorSignature.of(cfg)
+    have = manifest.floor
+    try:
+        obs = Observation.from_manifest(have.observation, manifest.extra, where)
+    except ConfigError as exc:
+        raise ModelError(str(exc)) from None
+    want = FloorSignature.of(cfg, obs.names)
     problems = []
     if have.n_agents != want.n_agents:
         problems.append(f"{have.n_agents} agents (destinations), the floor has {want.n_agents}")
@@ -108,9 +114,15 @@ def _load_weights(path: Path) -> dict[str, torch.Tensor]:
     if not wf.is_file():
         raise ModelError(f"{wf} is missing")
     try:
-        return load_file(str(wf))
+        tensors = load_file(str(wf))
     except (SafetensorError, OSError, ValueError) as exc:
         raise ModelError(f"{wf} cannot be read as safetensors ({exc})") from None
+    for name, t in tensors.items():
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            bad = t[~torch.isfinite(t)]
+            raise ModelError(f"{wf}: tensor '{name}' has {bad.numel()} non-finite value(s) (first: {bad[0].item()}); "
+                             "a model with NaN or infinite weights cannot decide")
+    return tensors
 
 
 @dataclass
@@ -118,6 +130,14 @@ class LoadedModel:
     path: Path
     manifest: Manifest
     net: torch.nn.Module
+
+    @property
+    def observation(self) -> Observation:
+        """The observation set the model was trained on (its manifest's feature names and hint)."""
+        try:
+            return Observation.from_manifest(self.manifest.floor.observation, self.manifest.extra, str(self.path))
+        except ConfigError as exc:
+            raise ModelError(str(exc)) from None
 
 
 SHIPPED = "default"

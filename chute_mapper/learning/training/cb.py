@@ -20,6 +20,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
+from chute_mapper.learning.observation import training_observation
 from chute_mapper.learning.qnet import BanditNet, NetShape, SharedQNet, bandit_values
 from chute_mapper.learning.training.config import TrainConfig
 from chute_mapper.learning.training.controller import VDNController
@@ -83,7 +84,9 @@ def train_cb(
     shape = net_shape(scenario, cfg, tuple(cfg.cb.hidden))
     net = BanditNet(shape, G)
     opt = torch.optim.Adam(net.parameters(), lr=ccfg.lr)
-    controller = VDNController(marl_net.eval(), scenario.config.floor, cfg.exploration, seed=[seed, 12])
+    observation = training_observation(cfg.observation, scenario.name)
+    controller = VDNController(marl_net.eval(), scenario.config.floor, cfg.exploration, seed=[seed, 12],
+                               observation=observation)
     value = marl_value(marl_net) if cfg.worst_case == "return" else None
     scale = reward_scale(scenario)
     buffer = context_buffer(ccfg.buffer_size, shape, rng)
@@ -97,10 +100,10 @@ def train_cb(
             obs = floor.reset([seed, CB_SEED_TAG, ep], int(rng.integers(G)))
             losses, errors = [], []
             while not floor.done:
-                feats = obs.features()
+                feats = controller.features(obs)
                 frac = min(1.0, result.env_steps / max(1, total))  # both schedules run over the whole training
                 a_eps = linear_schedule(ccfg.action_eps_start, action_eps_end, 1.0, frac)
-                a = controller.act(obs, a_eps) if a_eps > 0 else controller.greedy(obs)
+                a = controller.act(obs, a_eps, feats) if a_eps > 0 else controller.greedy(obs, feats)
                 eps = linear_schedule(ccfg.eps_start, ccfg.eps_end, 1.0, frac)
                 pred = bandit_values(net, feats, a, dtype=np.float32)
                 g = int(rng.integers(G)) if rng.random() < eps else int(np.argmin(pred))
@@ -108,7 +111,7 @@ def train_cb(
                 y = float(out.rewards.sum()) * scale
                 obs = floor.observe()
                 if value is not None and not floor.done:
-                    y += cfg.gamma * float(value(obs.features()[None], np.array([obs.budget]))[0])
+                    y += cfg.gamma * float(value(controller.features(obs)[None], np.array([obs.budget]))[0])
                 errors.append(abs(pred[g] - y))
                 buffer.add(Context(feats, a, g, y))
                 result.env_steps += 1
@@ -167,7 +170,8 @@ def evaluate_cb(scenario: Scenario, cfg: TrainConfig, cb: BanditNet, policy_net:
     floor = scenario.floor()
     fcfg = scenario.config.floor
     G = len(scenario.groups)
-    controller = VDNController(policy_net.eval(), fcfg)
+    controller = VDNController(policy_net.eval(), fcfg, observation=training_observation(cfg.observation,
+                                                                                         scenario.name))
     value = marl_value(policy_net if value_net is None else value_net) if cfg.worst_case == "return" else None
     scale = reward_scale(scenario)
     rng = np.random.default_rng([seed, EVAL_SEED_TAG])
@@ -175,10 +179,11 @@ def evaluate_cb(scenario: Scenario, cfg: TrainConfig, cb: BanditNet, policy_net:
     for d in range(days):
         obs = floor.reset([seed, EVAL_SEED_TAG, d], int(rng.integers(G)))
         while not floor.done:
-            a = controller.greedy(obs)
-            pred = bandit_values(cb, obs.features(), a)
+            feats = controller.features(obs)
+            a = controller.greedy(obs, feats)
+            pred = bandit_values(cb, feats, a)
             batched = floor.step_all_groups(a)
-            true = group_targets(floor, batched, scale, cfg.gamma, value)
+            true = group_targets(floor, batched, scale, cfg.gamma, value, controller.observation)
             hour = int(obs.step * fcfg.step_minutes // 60)
             rows.append((hour, np.abs(pred - true), true, int(np.argmin(pred)), int(np.argmin(true))))
             floor.commit(batched, floor.group)  # the day goes on under its own group (copy g is group g)

@@ -57,7 +57,17 @@ class TrainConfig:
     grad_clip: float = 10.0
     worst_case: Literal["reward", "return"] = "reward"  # what DRMARL minimises over groups (eq. 13 / eq. 17)
     torch_threads: int = 1
+    # learning/observation.py: paper (Section 3.1(c)) or reactive_hint (plus the tuned reactive rule's proposal)
+    observation: Literal["paper", "reactive_hint"] = "paper"
+    n_envs: int = 1  # days simulated in lockstep: one network forward and one batched integer program per step
+    # warm start (issue 10, "start from the heuristic"): days of the tuned reactive rule put into the buffer
+    # before the first episode, and gradient steps on them (TD loss plus DQfD's large-margin imitation loss)
+    warm_start_days: int = 0
+    warm_start_updates: int = 0
+    imitation_margin: float = 0.1  # in scaled reward units: how far the rule's action must lead every other
+    imitation_weight: float = 1.0
     eval_every: int = 0  # episodes between validation runs (0: never)
+    eval_days: int = 1  # validation days per group at each of those runs
     checkpoint_every: int = 25  # episodes between saved training states a stopped run resumes from (0: never)
     # the checkpoint to return; auto: mean (MARL), worst (DRMARL)
     select: Literal["auto", "final", "mean", "worst"] = "auto"
@@ -78,6 +88,12 @@ class TrainConfig:
             raise ConfigError(f"checkpoint_every must be >= 0 (0: never), got {self.checkpoint_every}")
         if self.train_every < 1 or self.target_update < 1:
             raise ConfigError("train_every and target_update must be >= 1")
+        if self.n_envs < 1 or self.eval_days < 1:
+            raise ConfigError(f"n_envs and eval_days must be >= 1, got {self.n_envs} and {self.eval_days}")
+        if self.warm_start_days < 0 or self.warm_start_updates < 0 or self.imitation_margin < 0:
+            raise ConfigError("warm_start_days, warm_start_updates and imitation_margin must be >= 0")
+        if self.warm_start_updates and not self.warm_start_days:
+            raise ConfigError("warm_start_updates needs warm_start_days > 0 (the days it learns from)")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -20,18 +20,19 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from chute_mapper.learning.observation import Observation
 from chute_mapper.learning.qnet import BanditNet, bandit_values
-from sim_node.floor import BatchedStep, Floor, StepOutcome, state_features
+from sim_node.floor import BatchedStep, Floor, StepOutcome
 
 
 def group_targets(floor: Floor, batched: BatchedStep, reward_scale: float, gamma: float,
-                  value_fn: Callable | None = None) -> np.ndarray:
+                  value_fn: Callable | None = None, observation: Observation | None = None) -> np.ndarray:
     """The worst-case objective of each group for one batched step: its scaled team reward (eq. 13), plus,
     with ``value_fn(features, budgets)`` and while the day goes on, gamma times the value of the group's
     next state (eq. 17). (G,): exhaustive DRMARL takes its argmin, Q_CB's evaluation compares it."""
     score = batched.outcome.rewards.sum(axis=1) * reward_scale
     if value_fn is not None and batched.state.step < floor.cfg.n_steps:
-        feats = state_features(floor.dyn, batched.state)
+        feats = (observation or Observation()).state_features(floor.dyn, batched.state)
         budgets = floor.cfg.n_chutes - batched.state.chutes.sum(axis=1)
         score = score + gamma * value_fn(feats, budgets)
     return score
@@ -105,13 +106,14 @@ class ExhaustiveGroups(GroupSelector):
         self.gamma = gamma
         self.reward_scale = reward_scale
         self.value_fn = value_fn
+        self.observation = Observation()  # the trainer sets the network's observation set
 
     def scores(self, floor: Floor, actions: np.ndarray):
         if self.worst_case == "return" and self.value_fn is None:
             raise RuntimeError("exhaustive selection of the worst return needs a value function")
         batched = floor.step_all_groups(actions)
         value_fn = self.value_fn if self.worst_case == "return" else None
-        return batched, group_targets(floor, batched, self.reward_scale, self.gamma, value_fn)
+        return batched, group_targets(floor, batched, self.reward_scale, self.gamma, value_fn, self.observation)
 
     def step(self, floor, features, actions):
         batched, score = self.scores(floor, actions)

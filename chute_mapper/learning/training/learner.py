@@ -28,6 +28,17 @@ def state_values(net: SharedQNet, features: np.ndarray, budgets: np.ndarray) -> 
     return best_values(q_values(net, features, dtype=np.float32), np.asarray(budgets), dtype=np.float32)
 
 
+def margin_loss(q: torch.Tensor, a: torch.Tensor, margin: float) -> torch.Tensor:
+    """DQfD (Hester et al. 2018, eq. 2), per agent: max_b [Q'(b) + margin * (b != a)] - Q'(a), averaged.
+
+    Zero once every agent's Q' ranks the demonstrated action first by ``margin``; then each agent's unconstrained
+    best is the demonstration, and the integer program returns it whenever it fits the budget (the rule's
+    actions always do)."""
+    q_a = q.gather(-1, a.unsqueeze(-1)).squeeze(-1)
+    penalty = torch.full_like(q, margin).scatter(-1, a.unsqueeze(-1), 0.0)
+    return ((q + penalty).max(dim=-1).values - q_a).mean()
+
+
 class VDNLearner:
     def __init__(self, net: SharedQNet, cfg: TrainConfig):
         self.net = net
@@ -42,7 +53,9 @@ class VDNLearner:
         """max over feasible joint actions of the target network's joint Q, for each state: (K,)."""
         return state_values(self.target, features, budgets)
 
-    def update(self, batch: Batch) -> float:
+    def update(self, batch: Batch, imitation: float = 0.0) -> float:
+        """One gradient step on ``batch``; ``imitation`` > 0 adds that weight of DQfD's large-margin loss, which
+        makes each agent's Q' prefer the action taken in ``batch`` (a demonstration) by ``cfg.imitation_margin``."""
         s = torch.from_numpy(batch.s)
         a = torch.from_numpy(batch.a)
         r = torch.from_numpy(batch.r)  # (B, N)
@@ -57,7 +70,8 @@ class VDNLearner:
             else:
                 nxt = torch.from_numpy(self.target_values(batch.s2, batch.budget2).astype(np.float32))
             y = r.sum(dim=1) + self.cfg.gamma * (1.0 - done) * nxt
-            pred = joint_q(self.net(s), a)
+            q_s = self.net(s)
+            pred = joint_q(q_s, a)
         else:
             with torch.no_grad():
                 qn = self.target(torch.from_numpy(batch.s2))
@@ -70,8 +84,11 @@ class VDNLearner:
                 # shadow price there, V(s', M'+1) - V(s', M'), to the agent that took it
                 charge = torch.from_numpy(price.astype(np.float32))[:, None] * torch.from_numpy(batch.kept).float()
                 y = y - self.cfg.gamma * (1.0 - done)[:, None] * charge
-            pred = self.net(s).gather(-1, a.unsqueeze(-1)).squeeze(-1)
+            q_s = self.net(s)
+            pred = q_s.gather(-1, a.unsqueeze(-1)).squeeze(-1)
         loss = self.loss_fn(pred, y)
+        if imitation > 0:
+            loss = loss + imitation * margin_loss(q_s, a, self.cfg.imitation_margin)
         self.opt.zero_grad()
         loss.backward()
         nn.utils.clip_grad_norm_(self.net.parameters(), self.cfg.grad_clip)

@@ -17,6 +17,7 @@ import torch
 from tqdm import tqdm
 
 from chute_mapper.learning.learned_policy import VDNPolicy
+from chute_mapper.learning.observation import OBSERVATIONS, Observation, training_observation
 from chute_mapper.learning.qnet import NetShape, SharedQNet
 from chute_mapper.learning.training.config import TrainConfig
 from chute_mapper.learning.training.controller import VDNController
@@ -25,12 +26,15 @@ from chute_mapper.learning.training.groups import ExhaustiveGroups, GroupSelecto
 from chute_mapper.learning.training.learner import VDNLearner
 from chute_mapper.learning.training.replay import Transition, transition_buffer
 from chute_mapper.learning.training.resume import RunState, load_checkpoint, save_checkpoint
+from chute_mapper.mapping.baselines import ReactivePolicy
 from chute_mapper.mapping.evaluation import evaluate, summarise
-from sim_node.floor import FEATURE_NAMES, DayMetrics, Floor
+from chute_mapper.mapping.tuning import load_tuned
+from sim_node.floor import DayMetrics, Floor
 from sim_node.scenario import Scenario
 from sim_node.seeds import VALIDATION_SEED
 
 TRAIN_SEED_TAG = 104729  # training days are [seed, TAG, episode]: never the same as a test day [seed, day]
+WARM_SEED_TAG = 224737  # the tuned reactive rule's warm-start days [seed, TAG, day]
 
 CURVE_FIELDS = (
     "episode", "env_steps", "simulated_steps", "updates", "wall_s", "epsilon", "group", "train_return",
@@ -58,7 +62,8 @@ def net_shape(scenario: Scenario, cfg: TrainConfig, hidden: tuple[int, ...] | No
     """The floor fixes agents, features and actions; ``hidden`` defaults to the Q' network's layers."""
     f = scenario.config.floor
     layers = tuple(cfg.hidden if hidden is None else hidden)
-    return NetShape(f.n_destinations, len(FEATURE_NAMES), f.action_max + 1, cfg.embed_dim, layers)
+    n_features = len(OBSERVATIONS[cfg.observation])
+    return NetShape(f.n_destinations, n_features, f.action_max + 1, cfg.embed_dim, layers)
 
 
 @dataclass
@@ -71,6 +76,7 @@ class TrainResult:
     simulated_steps: int = 0
     updates: int = 0
     selected_episode: int | None = None
+    warm_start_validation: dict | None = None  # the validation columns of the warm start's imitation (episode 0)
 
 
 def train_vdn(
@@ -87,85 +93,142 @@ def train_vdn(
 ) -> TrainResult:
     """Train the shared Q' under ``selector``'s groups.
 
-    Every ``cfg.eval_every`` episodes the greedy policy is run on one validation day of each of
-    ``eval_groups`` (days never used for training or testing); with ``cfg.select`` = ``mean`` or ``worst``
-    the returned network is the checkpoint with the best mean or worst-group recirculation rate there
-    (each method selects on its own objective: MARL on the mean over its training groups, DRMARL on the
+    ``cfg.n_envs`` days run in lockstep (one forward for all their agents, one batched integer program); the
+    updates still follow ``cfg.train_every`` environment steps, counted over all days. With a warm start, the
+    tuned reactive rule's days fill the buffer first and Q' imitates them (TD + large-margin loss) before
+    episode 1. Every ``cfg.eval_every`` episodes (and after the warm start) the greedy policy is run on
+    ``cfg.eval_days`` validation days of each of ``eval_groups`` (days never used for training or testing);
+    with ``cfg.select`` = ``mean`` or ``worst`` the returned network is the checkpoint with the best mean or
+    worst-group recirculation rate there (MARL selects on the mean over its training groups, DRMARL on the
     worst group of the ambiguity set); ``final`` keeps the last one. With ``run_dir``, the whole training
-    state is saved there every ``cfg.checkpoint_every`` episodes, and a run that finds one continues from it
-    (resume.py): the result is the same as if it had not stopped.
+    state is saved there every ``cfg.checkpoint_every`` episodes (at the end of a lockstep round), and a run
+    that finds one continues from it (resume.py): the result is the same as if it had not stopped.
     """
     torch.manual_seed(seed)
     torch.set_num_threads(cfg.torch_threads)
     parts = _parts(scenario, cfg, selector, seed, eval_groups)
-    net, learner, buffer, controller, rng = (parts[k] for k in ("net", "learner", "buffer", "controller", "rng"))
-    floor, fcfg, checkpoints = parts["floor"], scenario.config.floor, parts["best"]
+    learner, checkpoints = parts["learner"], parts["best"]
     identity = {"seed": seed, "config": cfg.to_dict(), "selector": selector.name, "label": label}
     state = load_checkpoint(run_dir, identity, parts) if run_dir is not None else None
+    result = TrainResult(parts["net"], parts["shape"])
     if state is None:
         state = RunState(0, 0, 0, 0.0, [])
         for tr in seed_transitions or ():
-            buffer.add(tr)  # recorded days (offline training from bags) fill the buffer before any episode
-    scale = reward_scale(scenario)
-    decay_steps = max(1, int(cfg.eps_fraction * (cfg.episodes * fcfg.n_steps)))
-    result = TrainResult(net, parts["shape"], env_steps=state.env_steps, simulated_steps=state.simulated_steps)
+            parts["buffer"].add(tr)  # recorded days (offline training from bags) fill the buffer before any episode
+        state.wall_s = warm_start(parts, scenario, cfg, seed, eval_groups or list(range(len(scenario.groups))))
+    result.env_steps, result.simulated_steps = state.env_steps, state.simulated_steps
     t0 = time.perf_counter() - state.wall_s
-    bar = tqdm(range(state.episode, cfg.episodes), desc=label, disable=not progress, leave=False,
-               dynamic_ncols=True, initial=state.episode, total=cfg.episodes)
+    bar = tqdm(total=cfg.episodes, desc=label, disable=not progress, leave=False, dynamic_ncols=True,
+               initial=state.episode)
     with CurveLog(curves_csv, CURVE_FIELDS, state.rows) as log:
-        for ep in bar:
-            group = selector.episode_group(rng, len(scenario.groups))
-            obs = floor.reset([seed, TRAIN_SEED_TAG, ep], group)
-            feats = obs.features()
-            ep_return, losses = 0.0, []
-            while not floor.done:
-                eps = linear_schedule(cfg.eps_start, cfg.eps_end, decay_steps, result.env_steps)
-                a = controller.act(obs, eps)
-                step = selector.step(floor, feats, a)
-                r = step.outcome.rewards * scale
-                obs2 = floor.observe()
-                feats2 = obs2.features()
-                kept = np.where(step.outcome.released, 0, a)
-                buffer.add(Transition(feats, a, r, feats2, obs2.budget, floor.done, step.group, kept))
-                ep_return += float(r.sum())
-                result.env_steps += 1
-                result.simulated_steps += step.simulated_steps
-                if result.env_steps > cfg.learning_starts and result.env_steps % cfg.train_every == 0:
-                    losses.append(learner.update(buffer.sample(cfg.batch_size)))
-                obs, feats = obs2, feats2
-            m = floor.metrics()
-            row = curve_row(ep, result, learner.updates, time.perf_counter() - t0, eps, group, ep_return, m, losses)
-            if checkpoints.due(ep):
-                t0 += checkpoints.evaluate(net, ep, row)  # evaluation is not training time
-                row["wall_s"] = round(time.perf_counter() - t0, 3)
-            log.write(row)
-            if run_dir is not None and cfg.checkpoint_every and (ep + 1) % cfg.checkpoint_every == 0:
-                state = RunState(ep + 1, result.env_steps, result.simulated_steps, time.perf_counter() - t0, log.rows)
+        ep = state.episode
+        while ep < cfg.episodes:
+            K = min(cfg.n_envs, cfg.episodes - ep)
+            rows = _run_days(parts, scenario, cfg, seed, ep, K, result, t0)
+            if any(checkpoints.due(e) for e in range(ep, ep + K)):
+                t0 += checkpoints.evaluate(parts["net"], ep + K - 1, rows[-1])  # evaluation is not training time
+                rows[-1]["wall_s"] = round(time.perf_counter() - t0, 3)
+            for row in rows:
+                log.write(row)
+            ep += K
+            every = cfg.checkpoint_every
+            if run_dir is not None and every and ep // every > (ep - K) // every:
+                state = RunState(ep, result.env_steps, result.simulated_steps, time.perf_counter() - t0, log.rows)
                 save_checkpoint(run_dir, identity, state, parts)
-            bar.set_postfix(ret=f"{ep_return:.2f}", recirc=f"{100 * m.recirculation_rate:.1f}%")
+            bar.update(K)
+            bar.set_postfix(ret=f"{rows[-1]['train_return']:.2f}",
+                            recirc=f"{100 * rows[-1]['train_recirculation_rate']:.1f}%")
+    bar.close()
     result.curves = log.rows
     result.wall_s = time.perf_counter() - t0
     result.updates = learner.updates
-    result.selected_episode = checkpoints.restore_best(net)
-    net.eval()
+    result.selected_episode = checkpoints.restore_best(parts["net"])
+    result.warm_start_validation = dict(checkpoints.warm_row) or None
+    parts["net"].eval()
     return result
+
+
+def _run_days(parts: dict, scenario: Scenario, cfg: TrainConfig, seed: int, ep: int, K: int, result: TrainResult,
+              t0: float) -> list[dict]:
+    """Episodes ep .. ep+K-1 in lockstep; their curve rows. A batch of one is the plain episode loop."""
+    floors, controller, selector, learner, buffer = (parts[k] for k in ("floors", "controller", "selector",
+                                                                        "learner", "buffer"))
+    obs_set, scale, fcfg = controller.observation, reward_scale(scenario), scenario.config.floor
+    decay_steps = max(1, int(cfg.eps_fraction * (cfg.episodes * fcfg.n_steps)))
+    groups = [selector.episode_group(parts["rng"], len(scenario.groups)) for _ in range(K)]
+    obs = [floors[k].reset([seed, TRAIN_SEED_TAG, ep + k], groups[k]) for k in range(K)]
+    feats = obs_set.batch(obs)
+    returns, losses = np.zeros(K), []
+    eps = cfg.eps_start
+    while not floors[0].done:
+        eps = linear_schedule(cfg.eps_start, cfg.eps_end, decay_steps, result.env_steps)
+        actions = controller.act_batch(obs, feats, eps)
+        for k in range(K):
+            step = selector.step(floors[k], feats[k], actions[k])
+            r = step.outcome.rewards * scale
+            obs[k] = floors[k].observe()
+            feats2 = obs_set.features(obs[k])
+            kept = np.where(step.outcome.released, 0, actions[k])
+            buffer.add(Transition(feats[k], actions[k], r, feats2, obs[k].budget, floors[k].done, step.group, kept))
+            feats[k] = feats2
+            returns[k] += float(r.sum())
+            result.env_steps += 1
+            result.simulated_steps += step.simulated_steps
+            if result.env_steps > cfg.learning_starts and result.env_steps % cfg.train_every == 0:
+                losses.append(learner.update(buffer.sample(cfg.batch_size)))
+    wall = time.perf_counter() - t0
+    return [curve_row(ep + k, result, learner.updates, wall, eps, groups[k], float(returns[k]), floors[k].metrics(),
+                      losses) for k in range(K)]
+
+
+def warm_start(parts: dict, scenario: Scenario, cfg: TrainConfig, seed: int, groups: list[int]) -> float:
+    """Issue 10's "start from the heuristic": ``cfg.warm_start_days`` days of the tuned reactive rule (training
+    seeds of their own, cycling through ``groups``) go into the buffer, then ``cfg.warm_start_updates`` gradient
+    steps on them with the imitation loss; the checkpoint after it is a candidate for selection. Seconds taken."""
+    if not cfg.warm_start_days:
+        return 0.0
+    t0 = time.perf_counter()
+    fcfg, scale = scenario.config.floor, reward_scale(scenario)
+    obs_set = parts["controller"].observation
+    rule = ReactivePolicy(fcfg, load_tuned(scenario.name), name="reactive (tuned)")
+    floor = parts["floors"][0]
+    for d in range(cfg.warm_start_days):
+        obs = floor.reset([seed, WARM_SEED_TAG, d], groups[d % len(groups)])
+        feats = obs_set.features(obs)
+        while not floor.done:
+            a = rule.act(obs)
+            out = floor.step(a)
+            obs = floor.observe()
+            feats2 = obs_set.features(obs)
+            kept = np.where(out.released, 0, a)
+            parts["buffer"].add(Transition(feats, a, out.rewards * scale, feats2, obs.budget, floor.done, floor.group,
+                                           kept))
+            feats = feats2
+    for _ in range(cfg.warm_start_updates):
+        parts["learner"].update(parts["buffer"].sample(cfg.batch_size), imitation=cfg.imitation_weight)
+    eval_s = parts["best"].evaluate(parts["net"], -1, parts["best"].warm_row) if parts["best"].eval_groups else 0.0
+    return time.perf_counter() - t0 - eval_s
 
 
 def _parts(scenario: Scenario, cfg: TrainConfig, selector: GroupSelector, seed: int,
            eval_groups: list[int] | None) -> dict:
     """The moving parts of a training run, each with its own seeded generator (what a checkpoint saves)."""
-    floor = scenario.floor()
+    floors = [scenario.floor() for _ in range(cfg.n_envs)]
     shape = net_shape(scenario, cfg)
     net = SharedQNet(shape)
     learner = VDNLearner(net, cfg)
-    if isinstance(selector, ExhaustiveGroups) and selector.value_fn is None and selector.worst_case == "return":
-        selector.value_fn = learner.target_values
+    observation = training_observation(cfg.observation, scenario.name)
+    if isinstance(selector, ExhaustiveGroups):
+        selector.observation = observation
+        if selector.value_fn is None and selector.worst_case == "return":
+            selector.value_fn = learner.target_values
+    controller = VDNController(net, scenario.config.floor, cfg.exploration, seed=[seed, 2], observation=observation)
     return {
-        "floor": floor, "shape": shape, "net": net, "learner": learner, "selector": selector,
+        "floors": floors, "shape": shape, "net": net, "learner": learner, "selector": selector,
         "rng": np.random.default_rng([seed, 1]),
-        "controller": VDNController(net, scenario.config.floor, cfg.exploration, seed=[seed, 2]),
+        "controller": controller,
         "buffer": transition_buffer(cfg.buffer_size, shape.n_agents, shape.n_features, seed=[seed, 3]),
-        "best": Checkpoints(scenario, cfg, floor, eval_groups),
+        "best": Checkpoints(scenario, cfg, floors[0], eval_groups, observation),
     }
 
 
@@ -193,13 +256,16 @@ class Checkpoints:
     """Checkpoint selection on validation days: runs the greedy policy every ``cfg.eval_every`` episodes (and
     after the last) and keeps the state with the best score under ``cfg.select``."""
 
-    def __init__(self, scenario: Scenario, cfg: TrainConfig, floor: Floor, eval_groups: list[int] | None):
+    def __init__(self, scenario: Scenario, cfg: TrainConfig, floor: Floor, eval_groups: list[int] | None,
+                 observation: Observation):
         self.scenario = scenario
+        self.observation = observation
         self.cfg = cfg
         self.floor = floor
         self.eval_groups = eval_groups
         self.every = cfg.eval_every if eval_groups else 0
         self.best_score, self.best_state, self.best_episode = np.inf, None, None
+        self.warm_row: dict = {}  # the validation of the warm start's imitation (episode 0), when there is one
 
     def due(self, ep: int) -> bool:
         return bool(self.eval_groups and self.every and ((ep + 1) % self.every == 0 or ep + 1 == self.cfg.episodes))
@@ -208,8 +274,8 @@ class Checkpoints:
         """Fill ``row``'s validation columns, keep ``net``'s state if it is the best so far; the seconds taken."""
         eval_t = time.perf_counter()
         sc = self.scenario
-        res = evaluate(self.floor, VDNPolicy(net, sc.config.floor), self.eval_groups, 1, [VALIDATION_SEED],
-                       sc.groups.labels)
+        policy = VDNPolicy(net, sc.config.floor, observation=self.observation)
+        res = evaluate(self.floor, policy, self.eval_groups, self.cfg.eval_days, [VALIDATION_SEED], sc.groups.labels)
         s = summarise(res)
         row["eval_mean_recirculation_rate"] = round(s["mean"], 6)
         row["eval_worst_recirculation_rate"] = round(s["worst"], 6)

@@ -18,6 +18,7 @@ import numpy as np
 
 from chute_mapper.bag.bagfile import BagError
 from chute_mapper.bag.recorded import RecordedDay, find_bags, read_days
+from chute_mapper.learning.observation import Observation
 from chute_mapper.learning.training.replay import Transition
 from sim_node.config import ConfigError, load_yaml
 from sim_node.floor import FloorConfig, agent_rewards
@@ -109,9 +110,11 @@ def load_recorded(path: str | Path, grouping: str | Path | None = None, strict: 
     return RecordedData(scenario, days, [labels.index(lab) for lab in labels_of], used, skipped)
 
 
-def transitions(data: RecordedData, reward_scale: float) -> list[Transition]:
+def transitions(data: RecordedData, reward_scale: float, observation: Observation | None = None) -> list[Transition]:
     """A ``Transition`` (s, a, r_i, s', budget', done, group, kept) for every recorded step whose state was
-    recorded; r_i is the floor's reward of what was recorded, scaled as in training."""
+    recorded, its features in ``observation``'s set; r_i is the floor's reward of what was recorded, scaled as
+    in training."""
+    observation = observation or Observation()
     cfg: FloorConfig = data.scenario.config.floor
     out = []
     for d, g in zip(data.days, data.day_groups):
@@ -125,5 +128,6 @@ def transitions(data: RecordedData, reward_scale: float) -> list[Transition]:
             done = t == T - 1
             nxt = feats[t] if done else feats[t + 1]
             kept = np.where(d.released[t], 0, a)
-            out.append(Transition(feats[t].features(), a, r, nxt.features(), nxt.budget, done, g, kept))
+            out.append(Transition(observation.features(feats[t]), a, r, observation.features(nxt), nxt.budget, done,
+                                  g, kept))
     return out

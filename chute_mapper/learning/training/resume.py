@@ -76,7 +76,7 @@ def save_checkpoint(run_dir: Path, identity: dict, state: RunState, parts: dict[
         "simulated_steps": state.simulated_steps, "wall_s": state.wall_s, "rows": state.rows,
         "updates": parts["learner"].updates, "buffer": {"size": parts["buffer"].size, "pos": parts["buffer"].pos},
         "optimizer_groups": groups, "best": {"score": best.best_score, "episode": best.best_episode,
-                                              "kept": best.best_state is not None},
+                                              "kept": best.best_state is not None, "warm_row": best.warm_row},
         "generators": {k: g.bit_generator.state for k, g in _generators(parts).items()},
     }
     (tmp / "state.json").write_text(json.dumps(meta, default=float))
@@ -114,7 +114,7 @@ def load_checkpoint(run_dir: Path, identity: dict, parts: dict[str, Any]) -> Run
         arr[:size] = t[f"buffer.{name}"].numpy()
     buffer.size, buffer.pos = size, int(meta["buffer"]["pos"])
     b = meta["best"]
-    best.best_score, best.best_episode = float(b["score"]), b["episode"]
+    best.best_score, best.best_episode, best.warm_row = float(b["score"]), b["episode"], b.get("warm_row", {})
     best.best_state = {k[5:]: v for k, v in t.items() if k.startswith("best.")} if b["kept"] else None
     for k, g in _generators(parts).items():
         g.bit_generator.state = meta["generators"][k]

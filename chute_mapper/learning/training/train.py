@@ -33,6 +33,7 @@ from chute_mapper.learning.model_io import (
     save_manifest,
     save_model,
 )
+from chute_mapper.learning.observation import Observation, training_observation
 from chute_mapper.learning.training.cb import evaluate_cb, train_cb
 from chute_mapper.learning.training.config import TrainConfig
 from chute_mapper.learning.training.groups import (
@@ -115,11 +116,13 @@ class TrainRun:
 
 def _base_manifest(job: TrainJob, kind: str, name: str, cfg: TrainConfig | None = None) -> dict:
     scenario, cfg = job.scenario, job.cfg if cfg is None else cfg
+    observation = training_observation(cfg.observation, scenario.name)
     return {
         "kind": kind,
         "name": name,
         "scenario": {"name": scenario.name, "digest": scenario.config.digest()},
-        "floor": floor_signature(scenario.config.floor),
+        "floor": floor_signature(scenario.config.floor, observation),
+        **observation.to_manifest(),
         "groups": scenario.groups.labels,
         "reward_scale": reward_scale(scenario),
         "gamma": cfg.gamma,
@@ -129,10 +132,11 @@ def _base_manifest(job: TrainJob, kind: str, name: str, cfg: TrainConfig | None 
     }
 
 
-def summary(scenario: Scenario, net, days: int) -> dict:
+def summary(scenario: Scenario, net, days: int, observation: Observation | None = None) -> dict:
     floor = scenario.floor()
     groups = list(range(len(scenario.groups)))
-    res = evaluate(floor, VDNPolicy(net, scenario.config.floor), groups, days, [TEST_SEED], scenario.groups.labels)
+    policy = VDNPolicy(net, scenario.config.floor, observation=observation)
+    res = evaluate(floor, policy, groups, days, [TEST_SEED], scenario.groups.labels)
     s = summarise(res)
     return {
         "days_per_group": days,
@@ -166,10 +170,12 @@ def _vdn_run(job: TrainJob, selector: GroupSelector, name: str, extra: dict | No
         "simulated_steps": res.simulated_steps,
         "updates": res.updates,
         "selected_episode": res.selected_episode,
+        **({"warm_start_validation": res.warm_start_validation} if res.warm_start_validation else {}),
         **(extra or {}),
     })
     if job.summary_days:
-        manifest["evaluation"] = summary(job.scenario, res.net, job.summary_days)
+        observation = training_observation(cfg.observation, job.scenario.name)
+        manifest["evaluation"] = summary(job.scenario, res.net, job.summary_days, observation)
     save_model(out, res.net, manifest)
     remove_checkpoint(out)  # the model is complete: nothing to resume
     return TrainRun(out, read_manifest(out))

@@ -1,0 +1,200 @@
+"""Issue 10's levers: days in lockstep equal days one after the other, the reactive_hint observation, the warm
+start from the tuned reactive rule, resuming a vectorised run."""
+
+import csv
+
+import numpy as np
+import pytest
+import torch
+
+from chute_mapper.learning.learned_policy import VDNPolicy
+from chute_mapper.learning.model_io import ModelError, load_model, read_manifest
+from chute_mapper.learning.observation import HINT_FEATURE, Observation, training_observation
+from chute_mapper.learning.qnet import SharedQNet
+from chute_mapper.learning.training.config import ConfigError, default_train_config
+from chute_mapper.learning.training.controller import VDNController
+from chute_mapper.learning.training.groups import EpisodeGroups, ExhaustiveGroups, RandomGroups
+from chute_mapper.learning.training.learner import margin_loss
+from chute_mapper.learning.training.loop import net_shape, reward_scale, train_vdn
+from chute_mapper.learning.training.resume import CHECKPOINT
+from chute_mapper.learning.training.train import TrainJob, run_job
+from chute_mapper.mapping.baselines import ReactivePolicy
+from chute_mapper.mapping.evaluation import evaluate, summarise
+from chute_mapper.mapping.tuning import load_tuned
+from sim_node.fallback import reactive_action
+from sim_node.seeds import VALIDATION_SEED
+
+
+def _frozen(scenario, **kw):
+    """No updates and no exploration: what a day does depends on the network alone, not on the day order."""
+    base = dict(episodes=8, learning_starts=10**9, eps_start=0.0, eps_end=0.0, eval_every=0, checkpoint_every=0,
+                buffer_size=2000)
+    return default_train_config(scenario.name).with_overrides(**{**base, **kw})
+
+
+def _buffer(res_parts):
+    return [arr[: res_parts.size].copy() for arr in res_parts.arrays]
+
+
+@pytest.mark.parametrize("name", ["simplified", "large_scale"])
+def test_days_in_lockstep_equal_the_same_days_one_after_the_other(name, simplified, large_scale, monkeypatch):
+    scenario = simplified if name == "simplified" else large_scale
+    episodes = 8 if name == "simplified" else 3
+    buffers = {}
+    import chute_mapper.learning.training.loop as loop
+
+    original = loop._parts
+
+    def keep(*args, **kw):
+        parts = original(*args, **kw)
+        buffers[len(buffers)] = parts["buffer"]
+        return parts
+
+    monkeypatch.setattr(loop, "_parts", keep)
+    one = train_vdn(scenario, _frozen(scenario, episodes=episodes), EpisodeGroups([0, 2, 4]), 5, progress=False)
+    many = train_vdn(scenario, _frozen(scenario, episodes=episodes, n_envs=3), EpisodeGroups([0, 2, 4]), 5,
+                     progress=False)
+    keys = ("episode", "group", "train_return", "train_recirculation_rate", "train_throughput", "env_steps")
+    # the buffer holds the same transitions, ordered step by step across days instead of day by day
+    assert [{k: r[k] for k in keys if k != "env_steps"} for r in one.curves] == \
+        [{k: r[k] for k in keys if k != "env_steps"} for r in many.curves]
+    assert one.env_steps == many.env_steps == episodes * scenario.config.floor.n_steps
+    a, b = buffers[0], buffers[1]
+    assert a.size == b.size
+    T = scenario.config.floor.n_steps
+    for arr_a, arr_b in zip(a.arrays, b.arrays):
+        order = []  # lockstep round r holds days 3r..3r+2, interleaved step by step
+        for start in range(0, episodes, 3):
+            K = min(3, episodes - start)
+            order += [start * T + k * T + t for t in range(T) for k in range(K)]
+        assert np.array_equal(arr_a[: a.size][order], arr_b[: b.size])
+
+
+def test_act_batch_of_greedy_days_is_each_days_greedy_action(large_scale):
+    sc = large_scale
+    net = SharedQNet(net_shape(sc, default_train_config(sc.name)))
+    ctl = VDNController(net, sc.config.floor, "q_noise", seed=1)
+    floors = [sc.floor() for _ in range(4)]
+    obs = [f.reset([3, k], k) for k, f in enumerate(floors)]
+    for _ in range(5):  # a few steps in, so budgets and features differ
+        for k, f in enumerate(floors):
+            f.step(ctl.greedy(obs[k]))
+            obs[k] = f.observe()
+    feats = ctl.observation.batch(obs)
+    batch = ctl.act_batch(obs, feats, 0.0)
+    for k in range(4):
+        assert np.array_equal(batch[k], ctl.greedy(obs[k]))
+    noisy = ctl.act_batch(obs, feats, 0.5)  # exploring: still feasible
+    assert all(noisy[k].sum() <= obs[k].budget and noisy[k].min() >= 0 for k in range(4))
+
+
+def test_reactive_hint_is_the_tuned_rule_in_the_features(large_scale):
+    obs_set = training_observation("reactive_hint", "large_scale")
+    assert obs_set.hint == load_tuned("large_scale") and obs_set.names[-1] == HINT_FEATURE
+    floor = large_scale.floor()
+    obs = floor.reset([1], 6)
+    for _ in range(20):
+        floor.step(reactive_action(obs, large_scale.config.floor))
+        obs = floor.observe()
+    f = obs_set.features(obs)
+    assert f.shape == (120, obs_set.n_features)
+    assert np.array_equal(f[:, :-1], obs.features())
+    want = reactive_action(obs, large_scale.config.floor, obs_set.hint) / large_scale.config.floor.action_max
+    assert np.allclose(f[:, -1], want) and want.sum() > 0
+    batched = floor.step_all_groups(np.zeros(120, dtype=np.int64))
+    bf = obs_set.state_features(floor.dyn, batched.state)
+    assert bf.shape == (len(large_scale.groups), 120, obs_set.n_features)
+    from sim_node.floor import FloorObservation
+
+    assert np.array_equal(bf[4], obs_set.features(FloorObservation.of(floor.dyn, batched.state, 4)))
+    with pytest.raises(ConfigError, match="observation must be one of"):
+        Observation("induction_oracle")
+
+
+def test_margin_loss_is_zero_only_when_the_demonstration_leads_by_the_margin():
+    q = torch.tensor([[[0.0, 1.0, 0.2], [0.5, 0.0, 0.0]]])
+    a = torch.tensor([[1, 0]])
+    assert margin_loss(q, a, 0.1).item() == 0.0
+    assert margin_loss(q, a, 0.6).item() == pytest.approx((0.0 + (0.6 - 0.5)) / 2)  # agent 0 leads by 0.8
+    assert margin_loss(q, torch.tensor([[2, 0]]), 0.1).item() > 0
+
+
+def test_a_warm_started_hint_model_imitates_the_tuned_rule_and_round_trips(tmp_path, simplified):
+    """After the warm start alone (no episode's updates count: learning starts later than the run), the greedy
+    policy does what the tuned rule does on validation days, the model records its observation, and it loads."""
+    sc = simplified
+    cfg = default_train_config(sc.name).with_overrides(
+        episodes=2, observation="reactive_hint", warm_start_days=20, warm_start_updates=600, learning_starts=10**9,
+        eval_every=1, select="mean", imitation_margin=0.2)
+    run = run_job(TrainJob("marl", sc, cfg, 3, tmp_path / "m", summary_days=0, progress=False))
+    m = read_manifest(run.path)
+    assert m.floor.observation[-1] == HINT_FEATURE and m.extra["observation_hint"] == load_tuned(sc.name).to_dict()
+    policy = VDNPolicy.load(run.path, sc.config.floor)
+    assert policy.observation.name == "reactive_hint"
+    floor = sc.floor()
+    rule = ReactivePolicy(sc.config.floor, load_tuned(sc.name))
+    groups = list(range(len(sc.groups)))
+    learned = summarise(evaluate(floor, policy, groups, 2, [VALIDATION_SEED], sc.groups.labels))
+    tuned = summarise(evaluate(floor, rule, groups, 2, [VALIDATION_SEED], sc.groups.labels))
+    assert learned["mean"] == pytest.approx(tuned["mean"], abs=0.01)
+    assert m.training.extra["selected_episode"] in (0, 1, 2)
+    # a paper-observation floor signature does not fit this model's features, and a damaged hint is refused
+    data = (run.path / "manifest.json").read_text().replace('"observation_hint"', '"observation_hint_gone"')
+    (run.path / "manifest.json").write_text(data)
+    with pytest.raises(ModelError, match="observation_hint"):
+        load_model(run.path, sc.config.floor)
+
+
+def test_a_stopped_vectorised_run_resumes_to_the_same_model(tmp_path, simplified):
+    cfg = default_train_config("simplified").with_overrides(
+        episodes=12, n_envs=4, learning_starts=20, eval_every=4, checkpoint_every=4, select="worst",
+        buffer_size=500, observation="reactive_hint", warm_start_days=2, warm_start_updates=5)
+
+    class Stop(Exception):
+        pass
+
+    def run(run_dir, stop_after=None):
+        selector = RandomGroups(len(simplified.groups), seed=[7, 5])
+        if stop_after is not None:
+            calls = {"n": 0}
+            original = selector.episode_group
+
+            def episode_group(rng, n):
+                if calls["n"] == stop_after:
+                    raise Stop
+                calls["n"] += 1
+                return original(rng, n)
+
+            selector.episode_group = episode_group
+        return train_vdn(simplified, cfg, selector, 7, eval_groups=[0, 4, 8], curves_csv=run_dir / "curves.csv",
+                         progress=False, run_dir=run_dir)
+
+    whole = run(tmp_path / "whole")
+    with pytest.raises(Stop):
+        run(tmp_path / "parts", stop_after=9)  # stops in the third round, after the checkpoint at episode 8
+    assert (tmp_path / "parts" / CHECKPOINT / "state.json").is_file()
+    resumed = run(tmp_path / "parts")
+    for k, v in whole.net.state_dict().items():
+        assert torch.equal(v, resumed.net.state_dict()[k])
+    assert resumed.selected_episode == whole.selected_episode and resumed.updates == whole.updates > 0
+
+    def rows(p):
+        with open(p) as fh:
+            return [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(fh)]
+
+    assert rows(tmp_path / "parts" / "curves.csv") == rows(tmp_path / "whole" / "curves.csv")
+
+
+def test_exhaustive_selection_scores_next_states_in_the_networks_features(large_scale):
+    cfg = default_train_config("large_scale").with_overrides(episodes=1, observation="reactive_hint",
+                                                             learning_starts=10**9, eval_every=0)
+    sel = ExhaustiveGroups("return", cfg.gamma, reward_scale(large_scale), None)
+    res = train_vdn(large_scale, cfg, sel, 0, progress=False)
+    assert sel.observation.name == "reactive_hint" and res.shape.n_features == sel.observation.n_features
+
+
+def test_warm_start_settings_are_checked():
+    with pytest.raises(ConfigError, match="warm_start_days"):
+        default_train_config("simplified").with_overrides(warm_start_updates=10)
+    with pytest.raises(ConfigError, match="n_envs"):
+        default_train_config("simplified").with_overrides(n_envs=0)
