@@ -124,6 +124,11 @@ def cmd_train(args: argparse.Namespace) -> int:
             cfg = load_train_config(args.config, cfg)
         if args.episodes is not None:
             cfg = cfg.with_overrides(episodes=args.episodes)
+        if seed_transitions is not None and cfg.observation != "paper":  # recorded states in the model's features
+            from chute_mapper.learning.observation import training_observation
+
+            seed_transitions = transitions(data, reward_scale(scenario),
+                                           training_observation(cfg.observation, scenario.name))
         groups = parse_groups(args.groups, scenario)
         if args.algo == "drmarl" and args.group_selection is None:
             raise UsageError("--algo drmarl needs --group-selection cb|random|exhaustive")
@@ -288,8 +293,7 @@ def cmd_bag_recover(args: argparse.Namespace) -> int:
         rep = recover(args.bag, args.out)
     except BagError as exc:
         raise UsageError(str(exc)) from None
-    print(f"recovered {rep.messages} messages from {rep.source} into {rep.output} "
-          f"(reading stopped at: {rep.stopped_at})")
+    print("\n".join(rep.lines()))
     for t, n in sorted(rep.per_topic.items()):
         print(f"  {t:<22s} {n:>8d}")
     return 0
@@ -325,12 +329,15 @@ def describe_message(topic: str, msg, width: int) -> str:
 def cmd_bag_echo(args: argparse.Namespace) -> int:
     import datetime as dt
 
-    from chute_mapper.bag.bagfile import BagError, messages
+    from chute_mapper.bag.bagfile import BagError, messages, normalise_topic
     from sim_node import topics as T
 
+    for name in ("count", "width"):
+        if getattr(args, name) < 1:
+            raise UsageError(f"--{name} must be >= 1, got {getattr(args, name)}")
     try:
         n = 0
-        for topic, typ, t, msg in messages(args.bag, [args.topic]):
+        for topic, typ, t, msg in messages(args.bag, [args.topic], strict=True):
             if n >= args.count:
                 break
             when = dt.datetime.fromtimestamp(t / 1e9, dt.timezone.utc).isoformat()
@@ -340,7 +347,7 @@ def cmd_bag_echo(args: argparse.Namespace) -> int:
     except (BagError, T.TopicError) as exc:
         raise UsageError(str(exc)) from None
     if n == 0:
-        raise UsageError(f"{args.bag}: no message on {args.topic}")
+        raise UsageError(f"{args.bag}: no message on {normalise_topic(args.topic)}")
     return 0
 
 
@@ -393,6 +400,28 @@ def _add_tune_parser(sub) -> None:
     u.add_argument("--out", help="where to write the YAML (default: the shipped file the 'tuned_reactive' policy "
                                  "reads, chute_mapper/mapping/tuned/<scenario>.yaml)")
     u.set_defaults(func=cmd_tune_reactive)
+
+
+def _add_bag_parser(sub) -> None:
+    b = sub.add_parser("bag", help="inspect or repair recorded bags")
+    bs = b.add_subparsers(dest="bag_command", required=True)
+    bi = bs.add_parser("info", help="topics, types, message counts and time range of a bag (MCAP or sqlite3)")
+    bi.add_argument("bag")
+    bi.add_argument("--json", action="store_true")
+    bi.set_defaults(func=cmd_bag_info)
+    br = bs.add_parser("recover", help="rewrite the readable part of a torn or damaged MCAP recording as a valid bag; "
+                                       "chunks that fail their CRC are dropped and reported")
+    br.add_argument("bag")
+    br.add_argument("--out", help="bag directory to write, new or empty (default BAG_recovered)")
+    br.set_defaults(func=cmd_bag_recover)
+    be = bs.add_parser("echo", help="print recorded messages of one topic (ros2 topic echo is not on PyPI)")
+    be.add_argument("bag")
+    be.add_argument("--topic", required=True,
+                    help="topic to print; a name without a leading / is read from the root namespace "
+                         "(floor/state is /floor/state)")
+    be.add_argument("--count", type=int, default=1, help="messages to print, from the first")
+    be.add_argument("--width", type=int, default=8, help="destinations shown per table row")
+    be.set_defaults(func=cmd_bag_echo)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -454,22 +483,7 @@ def build_parser() -> argparse.ArgumentParser:
     h.set_defaults(func=cmd_history)
 
     _add_tune_parser(sub)
-    b = sub.add_parser("bag", help="inspect or repair recorded bags")
-    bs = b.add_subparsers(dest="bag_command", required=True)
-    bi = bs.add_parser("info", help="topics, types, message counts and time range of a bag")
-    bi.add_argument("bag")
-    bi.add_argument("--json", action="store_true")
-    bi.set_defaults(func=cmd_bag_info)
-    br = bs.add_parser("recover", help="rewrite the readable part of a torn recording as a valid bag")
-    br.add_argument("bag")
-    br.add_argument("--out", help="new bag directory (default BAG_recovered)")
-    br.set_defaults(func=cmd_bag_recover)
-    be = bs.add_parser("echo", help="print recorded messages of one topic (ros2 topic echo is not on PyPI)")
-    be.add_argument("bag")
-    be.add_argument("--topic", required=True)
-    be.add_argument("--count", type=int, default=1)
-    be.add_argument("--width", type=int, default=8, help="destinations shown per table row")
-    be.set_defaults(func=cmd_bag_echo)
+    _add_bag_parser(sub)
     return p
 
 

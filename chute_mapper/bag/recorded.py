@@ -104,13 +104,13 @@ def read_days(bag: str | Path) -> list[RecordedDay]:
 
 
 def find_bags(path: str | Path) -> list[Path]:
-    """A bag directory, or a directory whose subdirectories (any depth) are bags."""
+    """A bag directory, or a directory whose subdirectories (any depth) are bags (MCAP or sqlite3)."""
     path = Path(path)
     if (path / "metadata.yaml").is_file() or any(path.glob("*.mcap")):
         return [path]
     if not path.is_dir():
         raise BagError(f"{path}: no such directory")
-    bags = sorted({p.parent for p in path.rglob("*.mcap")})
+    bags = sorted({p.parent for p in path.rglob("*.mcap")} | {p.parent for p in path.rglob("metadata.yaml")})
     if not bags:
-        raise BagError(f"{path}: no bags (directories with an .mcap file) in it")
+        raise BagError(f"{path}: no bags (directories with an .mcap file or a metadata.yaml) in it")
     return bags
