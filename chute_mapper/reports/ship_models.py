@@ -1,6 +1,13 @@
-"""Copy the report's DRMARL (Q_CB) models into the package: what the mapper serves as ``default``.
+"""Copy a trained model into the package: what the mapper serves as ``default``.
 
-    .venv/bin/python -m chute_mapper.reports.ship_models --runs runs/report
+    .venv/bin/python -m chute_mapper.reports.ship_models --runs runs/report          # the report's DRMARL (Q_CB)
+    .venv/bin/python -m chute_mapper.reports.ship_models --scenario large_scale --choose runs/levers/*/seed*
+
+``--choose`` applies the shipping rule (issue 10) to candidate model directories, on validation days only: every
+candidate is measured with ``deployment_check``; among those that beat the tuned reactive rule (lower mean AND
+lower worst group) the one with the lowest worst group is shipped; if none does, the one with the lowest worst
+group is shipped anyway, and its manifest (hence ``evaluate --model default`` and ``/mapper/info``) says that it
+does not beat the tuned rule. The manifest records every candidate's figures and the rule.
 
 The shipped manifest keeps the training manifest (command, config, seed, code version, evaluation) and
 adds where it was copied from, the one command that trains it again from nothing, and its validation figures
@@ -16,6 +23,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from chute_mapper.learning.deployment import KEY, deployment_check
+from chute_mapper.learning.learned_policy import load_policy
 from chute_mapper.learning.model_io import WEIGHTS, load_model, read_manifest, save_manifest
 from chute_mapper.learning.training.train import summary
 from sim_node.scenario import Scenario
@@ -42,6 +50,39 @@ def ship(runs: Path, scenario: str, seed: int = 0) -> Path:
     return recheck(scenario)
 
 
+RULE = ("validation days only: among the candidates that beat tuned reactive (lower mean and lower worst group), "
+        "the lowest worst group; if none does, the lowest worst group, shipped with the warning")
+
+
+def choose(scenario: str, candidates: list[Path], days: int = 2) -> tuple[Path, list[dict]]:
+    """The candidate the shipping rule picks, and every candidate's validation figures."""
+    sc = Scenario.load(scenario)
+    rows = []
+    for c in candidates:
+        check = deployment_check(sc, c, days)
+        rows.append({"path": str(c), "mean": check["model"]["mean"], "worst": check["model"]["worst"],
+                     "beats_tuned_reactive": check["beats_tuned_reactive"]})
+    pool = [r for r in rows if r["beats_tuned_reactive"]] or rows
+    best = min(pool, key=lambda r: (r["worst"], r["mean"]))
+    return Path(best["path"]), rows
+
+
+def ship_chosen(scenario: str, candidates: list[Path], reproduce: str, days: int = 2) -> Path:
+    src, rows = choose(scenario, candidates, days)
+    manifest = read_manifest(src)
+    dst = PACKAGE_MODELS / scenario
+    dst.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(src / WEIGHTS, dst / WEIGHTS)
+    sc = Scenario.load(scenario)
+    if manifest.evaluation is None:
+        observation = load_policy(src, sc.config.floor).observation
+        manifest = replace(manifest, evaluation=summary(sc, load_model(src, sc.config.floor).net, 2, observation))
+    shipped = {"copied_from": str(src), "reproduce": reproduce,
+               "selection": {"rule": RULE, "days_per_group": days, "candidates": rows}}
+    save_manifest(dst, replace(manifest, extra={**manifest.extra, "shipped": shipped}).to_dict())
+    return recheck(scenario, days)
+
+
 def recheck(scenario: str, days: int = 2) -> Path:
     """Measure the shipped model against the plain and the tuned reactive rule on validation days and record
     it in its manifest (the warning users see comes from there)."""
@@ -59,9 +100,17 @@ def main(argv=None) -> int:
     p.add_argument("--scenario", action="append", choices=("simplified", "large_scale"))
     p.add_argument("--recheck", action="store_true",
                    help="only measure the shipped models against the reactive rules again (no copy)")
+    p.add_argument("--choose", nargs="+", metavar="MODEL_DIR",
+                   help="candidate model directories: ship the one the rule picks on validation days (one --scenario)")
+    p.add_argument("--reproduce", default="", help="with --choose: the command that trains the candidates")
     args = p.parse_args(argv)
+    if args.choose and len(args.scenario or ()) != 1:
+        p.error("--choose needs exactly one --scenario")
     for sc in args.scenario or ("simplified", "large_scale"):
-        path = recheck(sc) if args.recheck else ship(Path(args.runs), sc)
+        if args.choose:
+            path = ship_chosen(sc, [Path(c) for c in args.choose], args.reproduce)
+        else:
+            path = recheck(sc) if args.recheck else ship(Path(args.runs), sc)
         check = read_manifest(path).extra[KEY]
         verdict = "beats" if check["beats_tuned_reactive"] else "does NOT beat"
         done = "checked" if args.recheck else "shipped"

@@ -1,0 +1,194 @@
+"""Issue 10's levers on the large floor: what each did to DRMARL against the reactive rule and its tuned version.
+
+Rebuild (trains what is not under --runs yet; about an hour on 2 cores with Ray):
+    .venv/bin/python launch_scripts/private_netns.py -- .venv/bin/python -m chute_mapper.reports.levers \\
+        --runs runs/levers --out docs
+
+Every lever is trained with several seeds (DRMARL, exhaustive worst-group selection, all 21 groups); the checkpoint
+of each run is chosen on validation days (sim_node.seeds.VALIDATION_SEED); the test days (``--test-seed``) are
+used for nothing else. Differences to tuned reactive are paired: the same test days, seed by seed, then the mean
+over seeds and its standard error. The numbers go to ``docs/learning_levers.json`` and a section of
+``docs/learning_ablation.md`` (between the ``levers`` markers), which this command rewrites.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from chute_mapper.learning.learned_policy import load_policy
+from chute_mapper.learning.model_io import read_manifest
+from chute_mapper.learning.training.config import TrainConfig, default_train_config
+from chute_mapper.mapping.baselines import ReactivePolicy
+from chute_mapper.mapping.evaluation import evaluate
+from chute_mapper.mapping.tuning import load_tuned
+from chute_mapper.reports.runs import RunSet
+from chute_mapper.sweep.engine import SweepError, add_engine_arguments
+from sim_node.scenario import Scenario
+
+COMMAND = (".venv/bin/python launch_scripts/private_netns.py -- .venv/bin/python -m chute_mapper.reports.levers "
+           "--runs runs/levers --out docs")
+START, END = "<!-- levers:start -->", "<!-- levers:end -->"
+LOCKSTEP = {"n_envs": 16, "train_every": 16, "batch_size": 256, "eval_days": 2, "eval_every": 25}
+HINT = {"observation": "reactive_hint"}
+WARM = {"warm_start_days": 42, "warm_start_updates": 1500, "imitation_margin": 0.005, "imitation_weight": 10.0,
+        "eps_start": 0.3}
+# (name, what it changes, settings over the large floor's defaults); each row adds to the one before
+LEVERS: tuple[tuple[str, str, dict], ...] = (
+    ("lockstep", "16 days in lockstep, one update of 256 per 16 steps, 2 validation days per group", LOCKSTEP),
+    ("+ reactive_hint", "the tuned rule's proposal in the observation", {**LOCKSTEP, **HINT}),
+    ("+ warm start", "imitate the tuned rule first (42 days, 1,500 updates), then explore less",
+     {**LOCKSTEP, **HINT, **WARM}),
+)
+
+
+def lever_config(settings: dict, episodes: int) -> TrainConfig:
+    return default_train_config("large_scale").with_overrides(episodes=episodes, **settings)
+
+
+def lever_runs(runs: RunSet, episodes: int, seeds: list[int]) -> dict[tuple[str, int], Path]:
+    sc = Scenario.load("large_scale")
+    out = {}
+    for name, _, settings in LEVERS:
+        slug = name.strip("+ ").replace(" ", "_")
+        for s in seeds:
+            out[name, s] = runs("drmarl", sc, lever_config(settings, episodes), s, runs.root / slug / f"seed{s}",
+                                group_selection="exhaustive", command=f"(levers) {name}")
+    return out
+
+
+def _rates(policy, sc: Scenario, days: int, seed: int) -> np.ndarray:
+    """(groups,) mean recirculation rate per group on the test days."""
+    res = evaluate(sc.floor(), policy, list(range(len(sc.groups))), days, [seed], sc.groups.labels)
+    return np.array([r.mean("recirculation_rate") for r in res])
+
+
+def _paired(x: list[float]) -> dict:
+    a = np.asarray(x, dtype=float)
+    se = float(a.std(ddof=1) / np.sqrt(a.size)) if a.size > 1 else float("nan")
+    return {"mean": float(a.mean()), "se": se, "values": [float(v) for v in a]}
+
+
+def measure(paths: dict[tuple[str, int], Path], days: int, test_seed: int) -> dict:
+    """Test every run and both rules on the same days; per lever the seeds' figures and the paired differences."""
+    sc = Scenario.load("large_scale")
+    fcfg = sc.config.floor
+    plain = _rates(ReactivePolicy(fcfg), sc, days, test_seed)
+    tuned = _rates(ReactivePolicy(fcfg, load_tuned(sc.name), name="reactive (tuned)"), sc, days, test_seed)
+    out = {"days_per_group": days, "test_seed": test_seed, "groups": sc.groups.labels,
+           "reactive": {"mean": float(plain.mean()), "worst": float(plain.max()), "by_group": plain.tolist()},
+           "tuned_reactive": {"mean": float(tuned.mean()), "worst": float(tuned.max()), "by_group": tuned.tolist()},
+           "levers": {}}
+    for name, what, settings in LEVERS:
+        per_seed = []
+        for (lever, seed), p in sorted(paths.items()):
+            if lever != name:
+                continue
+            r = _rates(load_policy(p, fcfg), sc, days, test_seed)
+            m = read_manifest(p)
+            per_seed.append({"seed": seed, "mean": float(r.mean()), "worst": float(r.max()),
+                             "worst_group": int(r.argmax()) + 1, "by_group": r.tolist(),
+                             "no_worse_than_tuned": int((r <= tuned + 1e-12).sum()),
+                             "selected_episode": m.training.extra.get("selected_episode"),
+                             "warm_start_validation": m.training.extra.get("warm_start_validation"),
+                             "wall_s": m.training.wall_s})
+        out["levers"][name] = {
+            "what": what, "settings": settings, "seeds": per_seed,
+            "mean": _paired([s["mean"] for s in per_seed]), "worst": _paired([s["worst"] for s in per_seed]),
+            "mean_minus_tuned": _paired([s["mean"] - out["tuned_reactive"]["mean"] for s in per_seed]),
+            "worst_minus_tuned": _paired([s["worst"] - out["tuned_reactive"]["worst"] for s in per_seed]),
+        }
+    return out
+
+
+def _pm(d: dict, scale: float = 100.0) -> str:
+    return f"{scale * d['mean']:+.2f} ± {scale * d['se']:.2f}" if np.isfinite(d["se"]) else f"{scale * d['mean']:+.2f}"
+
+
+def markdown(m: dict, episodes: int) -> list[str]:
+    tr, rr = m["tuned_reactive"], m["reactive"]
+    L = [START, "## Issue 10's levers on the large floor", "",
+         f"Generated by `{COMMAND}` ({dt.date.today().isoformat()}); numbers in `docs/learning_levers.json`. "
+         f"DRMARL (exhaustive worst-group selection, eq. 17) on all 21 groups, {episodes} episodes per run, "
+         f"checkpoint chosen on validation days; tested on {m['days_per_group']} day(s) per group of test seed "
+         f"{m['test_seed']} (never used in training or selection). Recirculation rate %; ± is the standard error "
+         "over training seeds of the paired difference (same test days).", "",
+         f"Reactive: mean {100 * rr['mean']:.2f}, worst group {100 * rr['worst']:.2f}. "
+         f"Tuned reactive: mean {100 * tr['mean']:.2f}, worst group {100 * tr['worst']:.2f}.", "",
+         "| lever (cumulative) | what | seeds | mean | worst group | mean − tuned | worst − tuned | "
+         "groups no worse than tuned (of 21) | training s |",
+         "|---|---|---|---|---|---|---|---|---|"]
+    for name, lv in m["levers"].items():
+        seeds = lv["seeds"]
+        if not seeds:
+            continue
+        nw = "/".join(str(s["no_worse_than_tuned"]) for s in seeds)
+        wall = np.mean([s["wall_s"] for s in seeds])
+        L.append(f"| {name} | {lv['what']} | {len(seeds)} | {100 * lv['mean']['mean']:.2f} | "
+                 f"{100 * lv['worst']['mean']:.2f} | {_pm(lv['mean_minus_tuned'])} | {_pm(lv['worst_minus_tuned'])} | "
+                 f"{nw} | {wall:.0f} |")
+    L += ["", _verdict(m), "", END]
+    return L
+
+
+def _verdict(m: dict) -> str:
+    """Which wins, in one sentence per lever, from the paired differences (2 standard errors)."""
+    out = []
+    for name, lv in m["levers"].items():
+        if not lv["seeds"]:
+            continue
+        parts = []
+        for key, label in (("mean_minus_tuned", "mean"), ("worst_minus_tuned", "worst group")):
+            d = lv[key]
+            sure = np.isfinite(d["se"]) and abs(d["mean"]) > 2 * d["se"]
+            word = ("beats" if d["mean"] < 0 else "loses to") if sure else "is not distinguishable from"
+            parts.append(f"on the {label} it {word} tuned reactive")
+        out.append(f"**{name}**: " + "; ".join(parts) + ".")
+    return " ".join(out)
+
+
+def write(m: dict, episodes: int, out: Path) -> None:
+    (out / "learning_levers.json").write_text(json.dumps({"episodes": episodes, **m}, indent=1) + "\n")
+    doc = out / "learning_ablation.md"
+    text = doc.read_text() if doc.is_file() else "# Learner settings: the measurements behind them\n"
+    section = "\n".join(markdown(m, episodes))
+    if START in text and END in text:
+        text = text[: text.index(START)] + section + text[text.index(END) + len(END):]
+    else:
+        text = text.rstrip("\n") + "\n\n" + section + "\n"
+    doc.write_text(text)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--runs", default="runs/levers")
+    p.add_argument("--out", default="docs")
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--seeds", default="0,1,2", help="training seeds, comma-separated (default 0,1,2)")
+    p.add_argument("--days", type=int, default=2, help="test days per group (default 2)")
+    p.add_argument("--test-seed", type=int, default=901)
+    add_engine_arguments(p)
+    args = p.parse_args(argv)
+    seeds = [int(s) for s in args.seeds.split(",")]
+    runs = RunSet(Path(args.runs))
+    paths = lever_runs(runs, args.episodes, seeds)
+    try:
+        runs.sweep("serial" if args.serial else "ray", args.ray_address, retrain=False, num_cpus=args.ray_cpus)
+    except SweepError as exc:
+        print(f"levers: error: {exc}", file=sys.stderr)
+        return 1
+    m = measure(paths, args.days, args.test_seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    write(m, args.episodes, out)
+    print(f"wrote {out / 'learning_ablation.md'} and {out / 'learning_levers.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,60 @@
+"""The levers report writes its section without touching the rest of the document, its verdicts follow the paired
+statistics, and the shipping rule picks on validation days."""
+
+import shutil
+
+import torch
+from safetensors.torch import load_file, save_file
+
+from chute_mapper.learning.model_io import WEIGHTS, read_manifest
+from chute_mapper.reports import levers
+from chute_mapper.reports.ship_models import choose
+
+
+def _measure(worst_diffs):
+    tuned = {"mean": 0.135, "worst": 0.15, "by_group": [0.15] * 21}
+    seeds = [{"seed": i, "mean": 0.13, "worst": 0.15 + d, "no_worse_than_tuned": 19, "wall_s": 100.0}
+             for i, d in enumerate(worst_diffs)]
+    lv = {"what": "x", "settings": {}, "seeds": seeds,
+          "mean": levers._paired([s["mean"] for s in seeds]), "worst": levers._paired([s["worst"] for s in seeds]),
+          "mean_minus_tuned": levers._paired([s["mean"] - tuned["mean"] for s in seeds]),
+          "worst_minus_tuned": levers._paired([s["worst"] - tuned["worst"] for s in seeds])}
+    return {"days_per_group": 2, "test_seed": 901, "groups": [], "reactive": tuned, "tuned_reactive": tuned,
+            "levers": {"lockstep": lv}}
+
+
+def test_the_section_replaces_only_itself(tmp_path):
+    doc = tmp_path / "learning_ablation.md"
+    doc.write_text("# Title\n\nkept before\n")
+    levers.write(_measure([-0.01, -0.011, -0.012]), 200, tmp_path)
+    first = doc.read_text()
+    assert first.startswith("# Title\n\nkept before\n") and levers.START in first and "| lockstep |" in first
+    doc.write_text(first + "\nkept after\n")
+    levers.write(_measure([0.02, 0.021, 0.019]), 200, tmp_path)
+    text = doc.read_text()
+    assert text.count(levers.START) == 1 and text.endswith("kept after\n") and "kept before" in text
+    assert (tmp_path / "learning_levers.json").is_file()
+
+
+def test_verdicts_follow_the_paired_differences():
+    assert "on the worst group it beats tuned" in levers._verdict(_measure([-0.01, -0.011, -0.012]))
+    assert "on the worst group it loses to tuned" in levers._verdict(_measure([0.01, 0.011, 0.012]))
+    assert "worst group it is not distinguishable" in levers._verdict(_measure([-0.01, 0.011, 0.0]))
+    # the mean is 0.5 points below tuned in every seed: a sure win
+    assert "on the mean it beats tuned" in levers._verdict(_measure([0.0, 0.001, 0.002]))
+
+
+def test_the_shipping_rule_picks_the_better_candidate_on_validation_days(tmp_path):
+    from chute_mapper.learning.model_io import resolve_model
+
+    good = resolve_model("default", "simplified")
+    bad = tmp_path / "bad"
+    shutil.copytree(good, bad)
+    w = load_file(str(bad / WEIGHTS))
+    save_file({k: torch.zeros_like(v) for k, v in w.items()}, str(bad / WEIGHTS))  # every action scores the same
+    picked, rows = choose("simplified", [bad, good], days=1)
+    assert {r["path"] for r in rows} == {str(bad), str(good)}
+    worst = {r["path"]: r["worst"] for r in rows}
+    assert picked == (good if worst[str(good)] <= worst[str(bad)] else bad)
+    assert worst[str(good)] != worst[str(bad)]
+    assert read_manifest(good).kind == "vdn"
