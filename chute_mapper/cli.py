@@ -131,7 +131,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                                            training_observation(cfg.observation, scenario.name))
         groups = parse_groups(args.groups, scenario)
         if args.algo == "drmarl" and args.group_selection is None:
-            raise UsageError("--algo drmarl needs --group-selection cb|random|exhaustive")
+            raise UsageError("--algo drmarl needs --group-selection cb|cb_online|random|exhaustive")
         _check_out(Path(args.out), args.force)
         run = run_job(TrainJob(
             args.algo, scenario, cfg, args.seed, Path(args.out), groups=groups, group_selection=args.group_selection,
@@ -444,7 +444,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("train", help="train a MARL, group-specific MARL, Q_CB or DRMARL model")
     t.add_argument("--algo", required=True, choices=("marl", "group-marl", "cb", "drmarl"))
-    t.add_argument("--group-selection", choices=("cb", "random", "exhaustive"),
+    t.add_argument("--group-selection", choices=("cb", "cb_online", "random", "exhaustive"),
                    help="drmarl: how each step's group is chosen")
     t.add_argument("--scenario", default="simplified")
     t.add_argument("--episodes", type=int, help="training episodes (default: the scenario's training config)")

@@ -198,3 +198,60 @@ def test_warm_start_settings_are_checked():
         default_train_config("simplified").with_overrides(warm_start_updates=10)
     with pytest.raises(ConfigError, match="n_envs"):
         default_train_config("simplified").with_overrides(n_envs=0)
+
+
+def _online_selector(sc, cfg, seed=4):
+    from chute_mapper.learning.qnet import BanditNet
+    from chute_mapper.learning.training.online_cb import OnlineBanditGroups
+
+    torch.manual_seed(seed)
+    cb = BanditNet(net_shape(sc, cfg, tuple(cfg.cb.hidden)), len(sc.groups))
+    return OnlineBanditGroups(cb, cfg, reward_scale(sc), seed=[seed, 6], probe_every=3)
+
+
+def test_online_q_cb_learns_during_drmarl_logs_its_hit_rate_and_resumes(tmp_path, simplified):
+    sc = simplified
+    cfg = default_train_config("simplified").with_overrides(episodes=8, n_envs=2, learning_starts=20, eval_every=4,
+                                                            checkpoint_every=4, buffer_size=500)
+    before = {k: v.clone() for k, v in _online_selector(sc, cfg).cb.state_dict().items()}
+    sel = _online_selector(sc, cfg)
+    whole = train_vdn(sc, cfg, sel, 7, eval_groups=[0, 4, 8], curves_csv=tmp_path / "w.csv", progress=False,
+                      run_dir=tmp_path / "whole")
+    assert any(not torch.equal(before[k], v) for k, v in sel.cb.state_dict().items())  # Q_CB was refitted
+    rates = [r["group_hit_rate"] for r in whole.curves]
+    assert all(0.0 <= r <= 1.0 for r in rates) and sel.probes == -(-8 * sc.config.floor.n_steps // 3)
+    assert whole.simulated_steps == 8 * 10 + sel.probes * (len(sc.groups) - 1)  # a probe runs every group
+
+    class Stop(Exception):
+        pass
+
+    sel2 = _online_selector(sc, cfg)
+    original, calls = sel2.episode_group, {"n": 0}
+
+    def episode_group(rng, n):
+        if calls["n"] == 5:
+            raise Stop
+        calls["n"] += 1
+        return original(rng, n)
+
+    sel2.episode_group = episode_group
+    with pytest.raises(Stop):
+        train_vdn(sc, cfg, sel2, 7, eval_groups=[0, 4, 8], progress=False, run_dir=tmp_path / "parts")
+    resumed_sel = _online_selector(sc, cfg)
+    resumed = train_vdn(sc, cfg, resumed_sel, 7, eval_groups=[0, 4, 8], progress=False, run_dir=tmp_path / "parts")
+    for k, v in whole.net.state_dict().items():
+        assert torch.equal(v, resumed.net.state_dict()[k])
+    for k, v in sel.cb.state_dict().items():
+        assert torch.equal(v, resumed_sel.cb.state_dict()[k])
+    assert resumed_sel.hits == sel.hits and resumed_sel.probes == sel.probes
+
+
+def test_drmarl_with_online_q_cb_saves_the_refitted_predictor(tmp_path, simplified):
+    cfg = default_train_config("simplified").with_overrides(episodes=3, learning_starts=10).with_cb(episodes=2)
+    run = run_job(TrainJob("drmarl", simplified, cfg, 1, tmp_path / "d", group_selection="cb_online",
+                           summary_days=1, progress=False))
+    assert read_manifest(run.path).group_selection == "cb_online"
+    refit = read_manifest(run.path / "q_cb_online")
+    assert refit.kind == "cb" and 0.0 <= refit.evaluation["argmin_hit_rate"] <= 1.0
+    assert refit.training.extra["steps"] == 3 * simplified.config.floor.n_steps
+    load_model(run.path / "q_cb_online", simplified.config.floor, kind="cb")

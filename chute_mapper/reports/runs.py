@@ -47,7 +47,7 @@ def _cost(algo: str, scenario: Scenario, cfg: TrainConfig, groups, kw: dict) -> 
     steps = cfg.episodes * f.n_steps * f.n_destinations
     if algo == "group-marl":
         return steps * len(groups if groups is not None else scenario.groups)
-    if algo == "drmarl" and kw.get("group_selection") == "cb":
+    if algo == "drmarl" and kw.get("group_selection") in ("cb", "cb_online"):
         return steps * 2 + cfg.cb.episodes * f.n_steps * f.n_destinations
     return float(steps)
 

@@ -39,7 +39,7 @@ WARM_SEED_TAG = 224737  # the tuned reactive rule's warm-start days [seed, TAG, 
 CURVE_FIELDS = (
     "episode", "env_steps", "simulated_steps", "updates", "wall_s", "epsilon", "group", "train_return",
     "train_recirculation_rate", "train_throughput", "loss", "eval_mean_recirculation_rate",
-    "eval_worst_recirculation_rate",
+    "eval_worst_recirculation_rate", "group_hit_rate",
 )
 
 
@@ -177,8 +177,13 @@ def _run_days(parts: dict, scenario: Scenario, cfg: TrainConfig, seed: int, ep: 
             if result.env_steps > cfg.learning_starts and result.env_steps % cfg.train_every == 0:
                 losses.append(learner.update(buffer.sample(cfg.batch_size)))
     wall = time.perf_counter() - t0
-    return [curve_row(ep + k, result, learner.updates, wall, eps, groups[k], float(returns[k]), floors[k].metrics(),
+    rows = [curve_row(ep + k, result, learner.updates, wall, eps, groups[k], float(returns[k]), floors[k].metrics(),
                       losses) for k in range(K)]
+    hit = selector.round_hit_rate() if hasattr(selector, "round_hit_rate") else None  # online Q_CB (online_cb.py)
+    if hit is not None:  # Q_CB's argmin against the truth on this round's probed steps
+        for row in rows:
+            row["group_hit_rate"] = round(hit, 4)
+    return rows
 
 
 def warm_start(parts: dict, scenario: Scenario, cfg: TrainConfig, seed: int, groups: list[int]) -> float:
@@ -218,9 +223,9 @@ def _parts(scenario: Scenario, cfg: TrainConfig, selector: GroupSelector, seed: 
     net = SharedQNet(shape)
     learner = VDNLearner(net, cfg)
     observation = training_observation(cfg.observation, scenario.name)
-    if isinstance(selector, ExhaustiveGroups):
+    if isinstance(selector, ExhaustiveGroups) or hasattr(selector, "round_hit_rate"):  # they score next states
         selector.observation = observation
-        if selector.value_fn is None and selector.worst_case == "return":
+        if selector.value_fn is None and cfg.worst_case == "return":
             selector.value_fn = learner.target_values
     controller = VDNController(net, scenario.config.floor, cfg.exploration, seed=[seed, 2], observation=observation)
     return {
@@ -249,6 +254,7 @@ def curve_row(ep: int, result: TrainResult, updates: int, wall_s: float, eps: fl
         "loss": round(float(np.mean(losses)), 6) if losses else "",
         "eval_mean_recirculation_rate": "",
         "eval_worst_recirculation_rate": "",
+        "group_hit_rate": "",
     }
 
 

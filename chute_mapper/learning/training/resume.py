@@ -59,6 +59,9 @@ def _tensors(parts: dict[str, Any]) -> tuple[dict[str, torch.Tensor], dict]:
         t[f"buffer.{name}"] = torch.from_numpy(np.ascontiguousarray(arr[:buffer.size]))
     if best.best_state is not None:
         t.update({f"best.{k}": v for k, v in best.best_state.items()})
+    sel = parts["selector"]
+    if hasattr(sel, "state_tensors"):  # a selector that learns (online Q_CB) keeps its own state
+        t.update({f"selector.{k}": v for k, v in sel.state_tensors().items()})
     t["torch_rng"] = torch.get_rng_state()
     return {k: v.detach().cpu().contiguous() for k, v in t.items()}, opt["param_groups"]
 
@@ -79,6 +82,8 @@ def save_checkpoint(run_dir: Path, identity: dict, state: RunState, parts: dict[
                                               "kept": best.best_state is not None, "warm_row": best.warm_row},
         "generators": {k: g.bit_generator.state for k, g in _generators(parts).items()},
     }
+    if hasattr(parts["selector"], "state_meta"):
+        meta["selector"] = parts["selector"].state_meta()
     (tmp / "state.json").write_text(json.dumps(meta, default=float))
     old = Path(run_dir) / f".{CHECKPOINT}.old"
     if final.exists():
@@ -119,6 +124,8 @@ def load_checkpoint(run_dir: Path, identity: dict, parts: dict[str, Any]) -> Run
     for k, g in _generators(parts).items():
         g.bit_generator.state = meta["generators"][k]
     torch.set_rng_state(t["torch_rng"])
+    if hasattr(parts["selector"], "load_state"):
+        parts["selector"].load_state({k[9:]: v for k, v in t.items() if k.startswith("selector.")}, meta["selector"])
     return RunState(int(meta["episode"]), int(meta["env_steps"]), int(meta["simulated_steps"]),
                     float(meta["wall_s"]), list(meta["rows"]))
 

@@ -44,13 +44,14 @@ from chute_mapper.learning.training.groups import (
     RandomGroups,
 )
 from chute_mapper.learning.training.loop import reward_scale, train_vdn
+from chute_mapper.learning.training.online_cb import OnlineBanditGroups
 from chute_mapper.learning.training.replay import Transition
 from chute_mapper.learning.training.resume import remove_checkpoint
 from chute_mapper.mapping.evaluation import evaluate, summarise
 from sim_node.config import ConfigError
 from sim_node.scenario import Scenario
 
-SELECTIONS = ("cb", "random", "exhaustive")
+SELECTIONS = ("cb", "cb_online", "random", "exhaustive")
 TEST_SEED = 0  # evaluation summaries in manifests: test days [0, day]
 
 
@@ -261,7 +262,7 @@ def train_drmarl(job: TrainJob) -> TrainRun:
     G = len(scenario.groups)
     extra = {}
     selector: GroupSelector
-    if selection == "cb":
+    if selection in ("cb", "cb_online"):
         cb_model = job.cb_model
         if cb_model is None:
             cb_job = TrainJob("cb", scenario, cfg, job.seed, Path(job.out) / "prereq_cb", groups=job.all_groups,
@@ -275,12 +276,32 @@ def train_drmarl(job: TrainJob) -> TrainRun:
             raise ModelError(f"{cb_model} predicts {cb.manifest.n_groups} groups, "
                              f"scenario '{scenario.name}' has {G}")
         extra["cb_model"] = str(Path(cb_model))
-        selector = BanditGroups(cb.net)
+        if selection == "cb":
+            selector = BanditGroups(cb.net)
+        else:
+            selector = OnlineBanditGroups(cb.net, cfg, reward_scale(scenario), seed=[job.seed, 6])
     elif selection == "random":
         selector = RandomGroups(G, seed=[job.seed, 5])
     else:
         selector = ExhaustiveGroups(cfg.worst_case, cfg.gamma, reward_scale(scenario), None)
-    return _vdn_run(job.but(groups=None), selector, f"drmarl-{selection}", {**extra, **(job.extra_manifest or {})})
+    run = _vdn_run(job.but(groups=None), selector, f"drmarl-{selection}", {**extra, **(job.extra_manifest or {})})
+    if isinstance(selector, OnlineBanditGroups):
+        _save_refit_cb(job, selector, run)
+    return run
+
+
+def _save_refit_cb(job: TrainJob, selector: OnlineBanditGroups, run: TrainRun) -> None:
+    """The Q_CB that online refitting ended with, as a cb model next to the policy (``q_cb_online/``), judged on
+    test days on the states of the policy it guided (its hit rate there is the lever's point)."""
+    scenario, cfg = job.scenario, job.cfg
+    policy = load_model(run.path, scenario.config.floor, kind="vdn")
+    ev = evaluate_cb(scenario, cfg, selector.cb.eval(), policy.net, days=max(1, job.summary_days), seed=TEST_SEED)
+    manifest = _base_manifest(job, "cb", "cb-online")
+    manifest.update({"net": selector.cb.shape.to_dict(), "n_groups": len(scenario.groups),
+                     "worst_case": cfg.worst_case, "exploration_policy": str(run.path), "evaluation": ev.to_dict()})
+    manifest["training"].update({"steps": selector.steps, "probes": selector.probes,
+                                 "probe_hit_rate": selector.hits / max(1, selector.probes)})
+    save_model(Path(run.path) / "q_cb_online", selector.cb, manifest)
 
 
 TRAINERS: dict[str, Callable[[TrainJob], TrainRun]] = {

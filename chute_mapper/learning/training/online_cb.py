@@ -1,0 +1,102 @@
+"""DRMARL with Q_CB refitted on the states of the policy it guides (issue 10, "Q_CB on the states that matter").
+
+Algorithm 1 fits Q_CB once, on contexts of a MARL policy; DRMARL then visits other states, where Q_CB named the
+worst group at 39 % (simplified) and 7 % (large) of steps. Here Q_CB starts from Algorithm 1's fit and keeps
+learning during Algorithm 2 from the same bandit feedback (eq. 16): each step runs under the group it picks
+(argmin, or a uniformly random group with probability ``cb.eps_end``), and the observed target of that group
+(the scaled team reward, plus gamma times the target network's value of the next state for ``worst_case:
+return``) is regressed, one gradient step per environment step. Every ``probe_every``-th step the step is run
+under every group at once (the batched step) to measure whether argmin Q_CB was the true worst group: the hit
+rate on the policy's own states, logged per round in curves.csv. Those probes cost 1 + G single-group steps.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+import torch
+
+from chute_mapper.learning.qnet import BanditNet
+from chute_mapper.learning.training.cb import Context, context_buffer, fit_step
+from chute_mapper.learning.training.config import TrainConfig
+from chute_mapper.learning.training.groups import BanditGroups, StepResult, group_targets
+from sim_node.floor import StepOutcome
+
+
+class OnlineBanditGroups(BanditGroups):
+    name = "cb_online"
+
+    def __init__(self, cb: BanditNet, cfg: TrainConfig, reward_scale: float, seed, probe_every: int = 10):
+        super().__init__(cb)
+        self.cfg = cfg
+        self.reward_scale = reward_scale
+        self.rng = np.random.default_rng(seed)
+        self.opt = torch.optim.Adam(cb.parameters(), lr=cfg.cb.lr)
+        self.buffer = context_buffer(cfg.cb.buffer_size, cb.shape, self.rng)
+        self.probe_every = probe_every
+        self.value_fn: Callable | None = None  # the trainer binds its target network's V(s') (worst_case: return)
+        self.observation = None  # the trainer sets the network's observation set
+        self.steps = self.hits = self.probes = 0
+        self.round_hits = self.round_probes = 0
+
+    def step(self, floor, features, actions):
+        pred = self.predict(features, actions)
+        G = pred.shape[0]
+        g = int(self.rng.integers(G)) if self.rng.random() < self.cfg.cb.eps_end else int(np.argmin(pred))
+        value = self.value_fn if self.cfg.worst_case == "return" else None
+        if self.steps % self.probe_every == 0:
+            batched = floor.step_all_groups(actions)
+            truth = group_targets(floor, batched, self.reward_scale, self.cfg.gamma, value, self.observation)
+            hit = int(np.argmin(pred) == np.argmin(truth))
+            self.hits, self.probes = self.hits + hit, self.probes + 1
+            self.round_hits, self.round_probes = self.round_hits + hit, self.round_probes + 1
+            floor.commit(batched, g)
+            o = batched.outcome
+            out = StepOutcome(*(np.asarray(x)[g] for x in (o.arrivals, o.inducted, o.sorted, o.recirculated,
+                                                           o.released, o.rewards)))
+            y, simulated = float(truth[g]), len(batched.groups)
+        else:
+            out = floor.step(actions, group=g)
+            y, simulated = float(out.rewards.sum()) * self.reward_scale, 1
+            if value is not None and not floor.done:
+                nxt = floor.observe()
+                y += self.cfg.gamma * float(value(self.observation.features(nxt)[None], np.array([nxt.budget]))[0])
+        self.steps += 1
+        self.buffer.add(Context(features, actions, g, y))
+        if len(self.buffer) >= self.cfg.cb.batch_size:
+            fit_step(self.cb, self.opt, self.buffer.sample(self.cfg.cb.batch_size), self.cfg.grad_clip)
+        return StepResult(out, g, simulated)
+
+    def round_hit_rate(self) -> float | None:
+        """The hit rate of the probes since the last call (a lockstep round), or None if there were none."""
+        rate = self.round_hits / self.round_probes if self.round_probes else None
+        self.round_hits = self.round_probes = 0
+        return rate
+
+    # ------------------------------------------------------------------ what a training checkpoint keeps
+    def state_tensors(self) -> dict[str, torch.Tensor]:
+        t = {f"cb.{k}": v for k, v in self.cb.state_dict().items()}
+        for i, st in self.opt.state_dict()["state"].items():
+            t.update({f"opt.{i}.{k}": v if torch.is_tensor(v) else torch.tensor(v) for k, v in st.items()})
+        for name, arr in zip(self.buffer.record._fields, self.buffer.arrays):
+            t[f"buffer.{name}"] = torch.from_numpy(np.ascontiguousarray(arr[: self.buffer.size]))
+        return t
+
+    def state_meta(self) -> dict:
+        return {"steps": self.steps, "hits": self.hits, "probes": self.probes, "size": self.buffer.size,
+                "pos": self.buffer.pos, "optimizer_groups": self.opt.state_dict()["param_groups"]}
+
+    def load_state(self, t: dict[str, torch.Tensor], meta: dict) -> None:
+        self.cb.load_state_dict({k[3:]: v for k, v in t.items() if k.startswith("cb.")})
+        opt_state: dict[int, dict] = {}
+        for k, v in t.items():
+            if k.startswith("opt."):
+                _, i, name = k.split(".", 2)
+                opt_state.setdefault(int(i), {})[name] = v
+        self.opt.load_state_dict({"state": opt_state, "param_groups": meta["optimizer_groups"]})
+        size = int(meta["size"])
+        for name, arr in zip(self.buffer.record._fields, self.buffer.arrays):
+            arr[:size] = t[f"buffer.{name}"].numpy()
+        self.buffer.size, self.buffer.pos = size, int(meta["pos"])
+        self.steps, self.hits, self.probes = int(meta["steps"]), int(meta["hits"]), int(meta["probes"])
