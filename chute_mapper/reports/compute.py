@@ -14,6 +14,7 @@ from chute_mapper.learning.training.cb import CBEvaluation, evaluate_cb
 from chute_mapper.learning.training.config import TrainConfig, default_train_config
 from chute_mapper.mapping.baselines import ForecastStaticPolicy, ReactivePolicy
 from chute_mapper.mapping.evaluation import GroupResult, evaluate
+from chute_mapper.mapping.tuning import load_tuned
 from chute_mapper.reports.plan import Plan
 from chute_mapper.reports.runs import (
     RunSet,
@@ -108,6 +109,7 @@ def _simplified_baselines(sc: Scenario, plan: Plan) -> dict[str, list[GroupResul
         "static (own group's forecast)": ForecastStaticPolicy(sc.config.floor, sc.groups, sc.years(), "group"),
         "static (mixture forecast)": ForecastStaticPolicy(sc.config.floor, sc.groups, sc.years(), "mixture"),
         "reactive": ReactivePolicy(sc.config.floor),
+        "reactive (tuned)": ReactivePolicy(sc.config.floor, load_tuned(sc.name), name="reactive (tuned)"),
     }
     floor, groups = sc.floor(), list(range(len(sc.groups)))
     return {n: evaluate(floor, p, groups, plan.test_days_simplified, [0], sc.groups.labels)
@@ -198,6 +200,8 @@ def _evaluate_large(sc: Scenario, plan: Plan, paths: dict[str, Path], gs_path: P
     res["static (Year-4 forecast)"] = evaluate(floor, ForecastStaticPolicy(fcfg, sc.groups, years, "year4"),
                                                groups, days, [0], labels)
     res["reactive"] = evaluate(floor, ReactivePolicy(fcfg), groups, days, [0], labels)
+    res["reactive (tuned)"] = evaluate(floor, ReactivePolicy(fcfg, load_tuned(sc.name), name="reactive (tuned)"),
+                                       groups, days, [0], labels)
     return res, gs_res
 
 
@@ -211,6 +215,8 @@ def _outside_set(sc: Scenario, plan: Plan, paths: dict[str, Path]) -> tuple[list
             for m in ("MARL (Year 4)", "MARL (all groups)", "DRMARL (with Q_CB)")}
     ores["reactive"] = evaluate(ofloor, ReactivePolicy(sc.config.floor), groups, plan.test_days_large, [0],
                                 osc.groups.labels)
+    ores["reactive (tuned)"] = evaluate(ofloor, ReactivePolicy(sc.config.floor, load_tuned(sc.name)), groups,
+                                        plan.test_days_large, [0], osc.groups.labels)
     return [dist.name for dist in outside], ores
 
 

@@ -16,6 +16,7 @@ from chute_mapper.reports.plots import bars_by_group, lines
 Y4, ALL, CB = "MARL (Year 4)", "MARL (all groups)", "DRMARL (with Q_CB)"
 RANDOM, EXH = "DRMARL (random)", "DRMARL (exhaustive)"
 STATIC_OWN = "static (own group's forecast)"
+TUNED = "reactive (tuned)"
 
 
 def _worst(data: LargeResults, m: str) -> float:
@@ -97,12 +98,12 @@ def _fig8(data: LargeResults) -> list[str]:
     L = ["### Fig. 8 analog: distributions outside the ambiguity set", "",
          "The four Year-5 distributions (docs/model.md): recirculation rate % and DRMARL's reduction against two MARL "
          "policies, one trained inside the set (all 21 groups) and one trained on Year 4:", "",
-         "| distribution | MARL (Year 4) | MARL (all groups) | DRMARL (with Q_CB) | reactive "
+         "| distribution | MARL (Year 4) | MARL (all groups) | DRMARL (with Q_CB) | reactive | reactive (tuned) "
          "| reduction vs MARL (Year 4) | vs MARL (all groups) |",
-         "|---|---|---|---|---|---|---|"]
+         "|---|---|---|---|---|---|---|---|"]
     for k, name in enumerate(data.outside):
-        a, b, c, rv = (data.ores[m][k].mean("recirculation_rate") for m in (Y4, ALL, CB, "reactive"))
-        L.append(f"| {name} | {100 * a:.2f} | {100 * b:.2f} | {100 * c:.2f} | {100 * rv:.2f} | "
+        a, b, c, rv, tv = (data.ores[m][k].mean("recirculation_rate") for m in (Y4, ALL, CB, "reactive", TUNED))
+        L.append(f"| {name} | {100 * a:.2f} | {100 * b:.2f} | {100 * c:.2f} | {100 * rv:.2f} | {100 * tv:.2f} | "
                  f"{100 * (a - c) / a:.1f}% | {100 * (b - c) / b:.1f}% |")
     return L
 
@@ -159,6 +160,9 @@ def _claims(data: LargeResults) -> list[str]:
          f"{gs_mean:.2f}% vs DRMARL (Q_CB) {on_gs(CB):.2f}%, MARL (Year 4) {on_gs(Y4):.2f}% on groups {gs_names}"),
         ("DRMARL (Q_CB) beats the reactive baseline (mean)", mean(CB) < mean("reactive"),
          f"{mean(CB):.2f}% vs {mean('reactive'):.2f}%"),
+        ("DRMARL (Q_CB) beats the tuned reactive rule (mean and worst group)",
+         mean(CB) < mean(TUNED) and worst(CB) < worst(TUNED),
+         f"mean {mean(CB):.2f}% vs {mean(TUNED):.2f}%, worst {worst(CB):.2f}% vs {worst(TUNED):.2f}%"),
         ("DRMARL (Q_CB) beats the static plan (own forecast, mean)", mean(CB) < mean(STATIC_OWN),
          f"{mean(CB):.2f}% vs {mean(STATIC_OWN):.2f}%"),
     ])

@@ -138,6 +138,11 @@ def _claims(s: dict[str, dict], walls: dict[str, list[float]]) -> list[str]:
          ", ".join(f"{m}: {s[m]['mean']:.2f}%" for m in ("MARL (group-specific)", "MARL", "DRMARL (with Q_CB)"))),
         ("DRMARL with Q_CB beats the reactive baseline (mean)", s["DRMARL (with Q_CB)"]["mean"] < s["reactive"]["mean"],
          f"{s['DRMARL (with Q_CB)']['mean']:.2f}% vs {s['reactive']['mean']:.2f}%"),
+        ("DRMARL with Q_CB beats the tuned reactive rule (mean and worst group)",
+         s["DRMARL (with Q_CB)"]["mean"] < s["reactive (tuned)"]["mean"]
+         and w("DRMARL (with Q_CB)") < s["reactive (tuned)"]["worst"],
+         f"mean {s['DRMARL (with Q_CB)']['mean']:.2f}% vs {s['reactive (tuned)']['mean']:.2f}%, worst "
+         f"{w('DRMARL (with Q_CB)'):.2f}% vs {s['reactive (tuned)']['worst']:.2f}%"),
         ("DRMARL with Q_CB beats the static plan made without knowing the group (worst group)",
          w("DRMARL (with Q_CB)") < s["static (mixture forecast)"]["worst"],
          f"{w('DRMARL (with Q_CB)'):.2f}% vs {s['static (mixture forecast)']['worst']:.2f}%"),
