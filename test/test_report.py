@@ -21,7 +21,7 @@ def test_quick_report_has_every_section_figure_and_verdict(tmp_path):
     figures = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
     assert len(figures) == 7 and all((out / f).stat().st_size > 1000 for f in figures)
     verdicts = re.findall(r"^\| [^|]+ \| (yes|\*\*no\*\*) \|", text, flags=re.M)
-    assert len(verdicts) == 16  # 7 + 9 claims, each against the tuned reactive rule too
+    assert len(verdicts) == 16  # with one claim per floor against the tuned reactive rule
     assert not re.search(r"\bnan\b", text, flags=re.I)  # every number is a measured one
     # a second build trains nothing: every run is reused
     log_lines = (runs / "report.log").read_text().count("trained ")
