@@ -14,17 +14,44 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from tqdm import tqdm
+
 from chute_mapper.learning.model_io import ModelError, resolve_model
 from chute_mapper.mapping.baselines import BASELINES, ForecastStaticPolicy, forecast_distribution, make_baseline
 from chute_mapper.mapping.evaluation import format_table
 from chute_mapper.mapping.runner import RunResult, simulate
-from sim_node.config import ConfigError
+from sim_node.config import DEFAULT_SCENARIO, SCENARIO_HELP, ConfigError
 from sim_node.errors import InputError
 from sim_node.scenario import Scenario
+
+SUMMARY = (
+    "Chute mapping for a robotic sortation floor: simulate days of the floor, train and evaluate the policies "
+    "that assign chutes to destinations, tune the reactive baseline, and look into recorded bags. Each command "
+    "has its own --help. A mistake in what you give (a scenario, a group, a model directory) is reported on one "
+    "line with exit status 2."
+)
 
 
 class UsageError(InputError):
     """Bad input from the user; printed without a traceback."""
+
+
+class DayBar:
+    """``evaluate``'s ``on_day`` as a progress bar on stderr: one bar per evaluation, opened at its first test day
+    and closed after its last."""
+
+    def __init__(self, desc: str, enabled: bool = True):
+        self.desc, self.enabled, self.bar = desc, enabled, None
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled:
+            return
+        if self.bar is None:
+            self.bar = tqdm(total=total, desc=self.desc, unit="day", file=sys.stderr, leave=False, dynamic_ncols=True)
+        self.bar.update(1)
+        if done >= total:
+            self.bar.close()
+            self.bar = None
 
 
 def _load_scenario(name: str) -> Scenario:
@@ -91,10 +118,53 @@ def _check_out(out: Path, force: bool) -> None:
         print(f"continuing the stopped run in {out} from its last checkpoint", flush=True)
 
 
-def cmd_train(args: argparse.Namespace) -> int:
+def _trains_qcb(args: argparse.Namespace) -> bool:
+    """Whether the run trains Q_CB: ``cb`` itself, or ``drmarl --group-selection cb|cb_online`` given no
+    --cb-model."""
+    return args.algo == "cb" or (args.algo == "drmarl" and args.group_selection in ("cb", "cb_online")
+                                 and not args.cb_model)
+
+
+def _train_config(args: argparse.Namespace, scenario_name: str):
+    """The scenario's training config, then --config's file, then --episodes and --cb-episodes."""
     from chute_mapper.learning.training.config import default_train_config, load_train_config
+
+    if args.cb_episodes is not None and not _trains_qcb(args):
+        raise UsageError("--cb-episodes: only --algo cb, and --algo drmarl --group-selection cb|cb_online without "
+                         "--cb-model, train Q_CB")
+    cfg = default_train_config(scenario_name)
+    if args.config:
+        cfg = load_train_config(args.config, cfg)
+    if args.episodes is not None:
+        cfg = cfg.with_overrides(episodes=args.episodes)
+    if args.cb_episodes is not None:
+        cfg = cfg.with_cb(episodes=args.cb_episodes)
+    return cfg
+
+
+def _episodes(n: int, flag: str) -> str:
+    return f"{n} episode{'' if n == 1 else 's'}, {flag}"
+
+
+def _say_what_trains(args: argparse.Namespace, cfg) -> None:
+    """On stderr, before a run that trains Q_CB: its stages and the episodes of each (and which flag sets them)."""
+    if not _trains_qcb(args):
+        return
+    qcb = f"Q_CB ({_episodes(cfg.cb.episodes, '--cb-episodes')})"
+    if args.algo == "cb" and args.marl_model:
+        stages = f"{qcb}, exploring with {args.marl_model} (--episodes does not apply)"
+    else:
+        flag = "the config's cb.marl_episodes" if cfg.cb.marl_episodes else "--episodes"
+        stages = f"the exploring MARL policy ({_episodes(cfg.cb.marl_episodes or cfg.episodes, flag)}), then {qcb}"
+    if args.algo == "drmarl":
+        stages += f", then DRMARL ({_episodes(cfg.episodes, '--episodes')})"
+    print(f"training {stages}", file=sys.stderr, flush=True)
+
+
+def cmd_train(args: argparse.Namespace) -> int:
     from chute_mapper.learning.training.loop import reward_scale
     from chute_mapper.learning.training.train import TrainJob, parse_groups, run_job
+    from chute_mapper.mapping.evaluation import days_reported_to
 
     seed_transitions, extra = None, None
     if args.from_bags:
@@ -119,11 +189,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     else:
         scenario = _load_scenario(args.scenario)
     try:
-        cfg = default_train_config(scenario.name)
-        if args.config:
-            cfg = load_train_config(args.config, cfg)
-        if args.episodes is not None:
-            cfg = cfg.with_overrides(episodes=args.episodes)
+        cfg = _train_config(args, scenario.name)
         if seed_transitions is not None and cfg.observation != "paper":  # recorded states in the model's features
             from chute_mapper.learning.observation import training_observation
 
@@ -133,13 +199,18 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.algo == "drmarl" and args.group_selection is None:
             raise UsageError("--algo drmarl needs --group-selection cb|cb_online|random|exhaustive")
         _check_out(Path(args.out), args.force)
-        run = run_job(TrainJob(
+        if not args.no_progress:
+            _say_what_trains(args, cfg)
+        job = TrainJob(
             args.algo, scenario, cfg, args.seed, Path(args.out), groups=groups, group_selection=args.group_selection,
             marl_model=Path(args.marl_model) if args.marl_model else None,
             cb_model=Path(args.cb_model) if args.cb_model else None,
             command=args.command_line, summary_days=args.summary_days, progress=not args.no_progress,
             seed_transitions=seed_transitions, extra_manifest=extra, resume=not args.force,
-        ))
+        )
+        # validation runs during training and the manifest's test days show a bar too
+        with days_reported_to(DayBar("evaluating", enabled=not args.no_progress)):
+            run = run_job(job)
     except (ConfigError, ModelError) as exc:
         raise UsageError(str(exc)) from None
     print(f"wrote {run.path} ({run.manifest.kind}, {run.manifest.training.wall_s:.1f} s of training)")
@@ -165,19 +236,11 @@ def _warn_if_not_worth_deploying(policy, path: Path) -> None:
         print(f"chute-mapper: warning: {path}: {text}", file=sys.stderr, flush=True)
 
 
-def cmd_evaluate(args: argparse.Namespace) -> int:
+def _policies_to_evaluate(args: argparse.Namespace, scenario: Scenario, seeds: list[int]) -> list:
+    """The --model directories, then the --policy baselines, loaded for ``scenario``'s floor."""
     from chute_mapper.learning.learned_policy import load_policy
-    from chute_mapper.learning.training.train import parse_groups
-    from chute_mapper.mapping.evaluation import evaluate, summarise
-    from chute_mapper.reports.plots import bars_by_group
 
-    scenario = _load_scenario(args.scenario)
     cfg = scenario.config.floor
-    try:
-        groups = parse_groups(args.groups, scenario)
-        seeds = [int(x) for x in args.seeds.split(",")]
-    except (ConfigError, ValueError) as exc:
-        raise UsageError(str(exc)) from None
     policies = []
     for spec in args.model or []:
         path = resolve_model(spec, scenario.name)
@@ -199,13 +262,41 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             raise UsageError(str(exc)) from None
     if not policies:
         raise UsageError("nothing to evaluate: give --model DIR|default and/or --policy static,reactive,random")
+    return policies
+
+
+def _evaluate_all(args: argparse.Namespace, scenario: Scenario, policies: list, groups: list[int],
+                  seeds: list[int]) -> dict:
+    """Each policy's per-group results, by a name unique among them; a progress bar on stderr over all test days."""
+    from chute_mapper.mapping.evaluation import evaluate
+
     floor = scenario.floor()
     results = {}
-    for pol in policies:
-        name, k = pol.name, 2
-        while name in results:  # two models of the same name: tell them apart
-            name, k = f"{pol.name} #{k}", k + 1
-        results[name] = evaluate(floor, pol, groups, args.days, seeds, scenario.groups.labels)
+    total = len(policies) * len(groups) * len(seeds) * args.days
+    with tqdm(total=total, desc="evaluate", unit="day", file=sys.stderr, disable=args.no_progress, leave=False,
+              dynamic_ncols=True) as bar:
+        for pol in policies:
+            name, k = pol.name, 2
+            while name in results:  # two models of the same name: tell them apart
+                name, k = f"{pol.name} #{k}", k + 1
+            bar.set_postfix_str(name)
+            results[name] = evaluate(floor, pol, groups, args.days, seeds, scenario.groups.labels,
+                                     on_day=lambda done, n: bar.update(1))
+    return results
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from chute_mapper.learning.training.train import parse_groups
+    from chute_mapper.mapping.evaluation import summarise
+    from chute_mapper.reports.plots import bars_by_group
+
+    scenario = _load_scenario(args.scenario)
+    try:
+        groups = parse_groups(args.groups, scenario)
+        seeds = [int(x) for x in args.seeds.split(",")]
+    except (ConfigError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    results = _evaluate_all(args, scenario, _policies_to_evaluate(args, scenario, seeds), groups, seeds)
     keys = ("recirculation_rate", "throughput", "recirculation_amount")
     out = {
         name: {"groups": [r.to_dict() for r in rows], "summary": {k: summarise(rows, k) for k in keys}}
@@ -393,8 +484,9 @@ def cmd_tune_reactive(args: argparse.Namespace) -> int:
 
 
 def _add_tune_parser(sub) -> None:
-    u = sub.add_parser("tune-reactive", help="tune the reactive rule's knobs for the worst group on validation days")
-    u.add_argument("--scenario", default="simplified")
+    u = sub.add_parser("tune-reactive", help="tune the reactive baseline's knobs on validation days",
+                       description="Tune the reactive rule's knobs for the worst group on validation days.")
+    u.add_argument("--scenario", default=DEFAULT_SCENARIO, help=SCENARIO_HELP)
     u.add_argument("--groups", default="all", help="training groups to tune on: all, yearN or a comma list")
     u.add_argument("--days", type=int, default=2, help="validation days per group")
     u.add_argument("--out", help="where to write the YAML (default: the shipped file the 'tuned_reactive' policy "
@@ -424,30 +516,23 @@ def _add_bag_parser(sub) -> None:
     be.set_defaults(func=cmd_bag_echo)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="chute-mapper", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="command", required=True)
-
-    s = sub.add_parser("simulate", help="run simulated days with a baseline policy and print the metrics")
-    s.add_argument("--scenario", default="simplified", help="simplified, large_scale, or a scenario YAML file")
-    s.add_argument("--policy", default="reactive", choices=BASELINES)
-    s.add_argument("--group", type=int, default=1, help="induction group, numbered from 1 as in the paper")
-    s.add_argument("--days", type=int, default=1)
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument(
-        "--forecast",
-        default="group",
-        help="static policy's forecast: group (its own group), mixture (all groups), yearN (e.g. year4)",
-    )
-    s.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    s.set_defaults(func=cmd_simulate)
-
-    t = sub.add_parser("train", help="train a MARL, group-specific MARL, Q_CB or DRMARL model")
+def _add_train_parser(sub) -> None:
+    t = sub.add_parser("train", help="train a MARL, group-specific MARL, Q_CB or DRMARL model",
+                       description="Train a MARL, group-specific MARL, Q_CB or DRMARL model into --out.")
     t.add_argument("--algo", required=True, choices=("marl", "group-marl", "cb", "drmarl"))
     t.add_argument("--group-selection", choices=("cb", "cb_online", "random", "exhaustive"),
                    help="drmarl: how each step's group is chosen")
-    t.add_argument("--scenario", default="simplified")
-    t.add_argument("--episodes", type=int, help="training episodes (default: the scenario's training config)")
+    t.add_argument("--scenario", default=DEFAULT_SCENARIO, help=SCENARIO_HELP)
+    t.add_argument("--episodes", type=int,
+                   help="episodes of Q' training: the model itself for marl, group-marl (per group) and drmarl, and "
+                        "the exploring MARL policy that cb (also drmarl's Q_CB prerequisite) trains first when no "
+                        "--marl-model is given, unless the config sets cb.marl_episodes; not Q_CB's own episodes "
+                        "(--cb-episodes). Default: the scenario's training config "
+                        "(chute_mapper/learning/training/defaults/SCENARIO.yaml)")
+    t.add_argument("--cb-episodes", type=int,
+                   help="episodes of Q_CB (Algorithm 1), for --algo cb and for the Q_CB that drmarl "
+                        "--group-selection cb|cb_online trains first without --cb-model (default: the config's "
+                        "cb.episodes)")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--out", required=True, help="model directory to write")
     t.add_argument("--groups", default=None, help="training groups for marl/group-marl: all, yearN, or 1,2,3")
@@ -460,24 +545,63 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--grouping",
                    help="with --from-bags: YAML file mapping ISO dates to group labels (default: week number)")
     t.add_argument("--strict", action="store_true", help="with --from-bags: stop at the first bag that cannot be read")
-    t.add_argument("--no-progress", action="store_true")
+    t.add_argument("--no-progress", action="store_true", help="no progress bars or stage lines on stderr")
     t.set_defaults(func=cmd_train)
 
-    e = sub.add_parser("evaluate", help="evaluate models and baselines on induction groups (table, CSV, PNG)")
+
+def _add_evaluate_parser(sub) -> None:
+    e = sub.add_parser("evaluate", help="compare models and baselines by group (table, CSV, PNG)",
+                       description="Evaluate models and baselines on induction groups (table, CSV, PNG).")
     e.add_argument("--model", action="append", help="model directory, or 'default' for the shipped model (repeatable)")
     e.add_argument("--policy", default="", help="baselines to include: static,reactive,random")
     e.add_argument("--forecast", default="group", help="static plans' forecast: group, mixture, yearN")
-    e.add_argument("--scenario", default="simplified")
+    e.add_argument("--scenario", default=DEFAULT_SCENARIO, help=SCENARIO_HELP)
     e.add_argument("--groups", default="all", help="all, yearN, or 1,2,3")
     e.add_argument("--days", type=int, default=2)
     e.add_argument("--seeds", default="0", help="comma list of test seeds")
     e.add_argument("--solver", default="dp", choices=("dp", "ortools"))
     e.add_argument("--out", help="directory for evaluation.csv and the PNG plots")
     e.add_argument("--json", action="store_true")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     e.set_defaults(func=cmd_evaluate)
 
-    h = sub.add_parser("history", help="the synthetic history's induction groups and their days")
-    h.add_argument("--scenario", default="large_scale")
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """argparse's, with room for the longest command name: argparse measures the names of subcommands without
+    their indent, so ``tune-reactive``'s help would start on the next line."""
+
+    def add_argument(self, action):
+        super().add_argument(action)
+        if action.nargs == argparse.PARSER and action.help is not argparse.SUPPRESS:
+            indented = max(map(len, action.choices)) + self._current_indent + 2
+            self._action_max_length = max(self._action_max_length, indented)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="chute-mapper", description=SUMMARY, formatter_class=_HelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True, title="commands", metavar="COMMAND")
+
+    s = sub.add_parser("simulate", help="run simulated days with a baseline, print the metrics",
+                       description="Run simulated days with a baseline policy and print the metrics.")
+    s.add_argument("--scenario", default=DEFAULT_SCENARIO, help=SCENARIO_HELP)
+    s.add_argument("--policy", default="reactive", choices=BASELINES)
+    s.add_argument("--group", type=int, default=1, help="induction group, numbered from 1 as in the paper")
+    s.add_argument("--days", type=int, default=1)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument(
+        "--forecast",
+        default="group",
+        help="static policy's forecast: group (its own group), mixture (all groups), yearN (e.g. year4)",
+    )
+    s.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    s.set_defaults(func=cmd_simulate)
+
+    _add_train_parser(sub)
+    _add_evaluate_parser(sub)
+
+    h = sub.add_parser("history", help="list the synthetic history's groups and their days",
+                       description="The synthetic history's induction groups and their days.")
+    h.add_argument("--scenario", default=DEFAULT_SCENARIO, help=SCENARIO_HELP)
     h.add_argument("--pick", type=int, default=0, help="pick this many dates per group (spread over the week)")
     h.add_argument("--dates-only", action="store_true", help="print only the picked dates, comma-separated")
     h.set_defaults(func=cmd_history)

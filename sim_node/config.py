@@ -227,6 +227,10 @@ class ScenarioConfig:
 
 
 PRESETS = ("simplified", "large_scale")
+# what `chute-mapper`'s commands and launch_scripts/sim_and_mapper.py run without --scenario (the floor the demo
+# and the sim node run), and the help of that option wherever it appears
+DEFAULT_SCENARIO = "large_scale"
+SCENARIO_HELP = f"floor to run: a preset ({', '.join(PRESETS)}) or a scenario YAML file (default: {DEFAULT_SCENARIO})"
 
 
 def load_scenario(name_or_path: str | Path) -> ScenarioConfig:

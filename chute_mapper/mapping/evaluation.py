@@ -3,8 +3,10 @@ paper's tables use (mean +- std over groups, the worst group)."""
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -33,12 +35,38 @@ class GroupResult:
         return out
 
 
+DayReporter = Callable[[int, int], None]  # called after each test day with (days done, days in the call)
+_reporter: ContextVar[DayReporter | None] = ContextVar("evaluation_day_reporter", default=None)
+
+
+@contextmanager
+def days_reported_to(on_day: DayReporter) -> Iterator[None]:
+    """Within the block, ``evaluate`` calls given no ``on_day`` report their test days to this one: how a command
+    shows progress for evaluations that a library function runs for it (a trainer's validation runs and test days)."""
+    token = _reporter.set(on_day)
+    try:
+        yield
+    finally:
+        _reporter.reset(token)
+
+
 def evaluate(floor: Floor, policy: Policy, groups: Sequence[int], days: int, seeds: Sequence[int],
-             labels: Sequence[str]) -> list[GroupResult]:
-    """``groups`` 0-based; every (seed, day) pair is one test day, the same for every policy."""
+             labels: Sequence[str], on_day: DayReporter | None = None) -> list[GroupResult]:
+    """``groups`` 0-based; every (seed, day) pair is one test day, the same for every policy.
+
+    ``on_day(done, total)`` is called after each test day (a progress bar); without it, and outside
+    ``days_reported_to``, evaluation is silent."""
+    report = on_day or _reporter.get()
+    total, done = len(groups) * len(seeds) * days, 0
     out = []
     for g in groups:
-        metrics = [run_day(floor, policy, g, s, d) for s in seeds for d in range(days)]
+        metrics = []
+        for s in seeds:
+            for d in range(days):
+                metrics.append(run_day(floor, policy, g, s, d))
+                done += 1
+                if report is not None:
+                    report(done, total)
         out.append(GroupResult(policy.name, g + 1, labels[g], metrics))
     return out
 
