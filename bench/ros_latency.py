@@ -7,7 +7,8 @@ under 5 s. Figures:
   * round trip seen by the sim: state published -> assignment received (the day's metrics, p50/p99)
   * bare echo: a message of the same size (the large-scale floor state) published by one process and
     echoed back by another rclpy process, timed by the first (the floor's transport cost alone)
-Everything runs on loopback on a random ROS domain; both measurements come from the same run.
+Everything runs on loopback, on ROS_DOMAIN_ID when it is set, else on a random ROS domain; both
+measurements come from the same run.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from launch_scripts.processes import NodeProcess, adopt_ros_env, random_domain, ros_env  # noqa: E402
+from launch_scripts.processes import NodeProcess, adopt_ros_env, choose_domain, ros_env  # noqa: E402
 
 ECHO = r'''
 import signal, sys, rclpy
@@ -157,7 +158,10 @@ def print_report(args, domain: int, days: list[dict], lat, clocks, rtts, size: i
 def main() -> int:
     args = parse_args()
     run = Path(tempfile.mkdtemp(prefix="ros_latency_"))
-    domain = random_domain()
+    try:
+        domain = choose_domain()  # ROS_DOMAIN_ID when it is set, else random in 1-101
+    except ValueError as exc:
+        raise SystemExit(f"ros_latency: error: {exc}") from None
     env = ros_env(domain, run / "ros_log")
     adopt_ros_env(env)
     launched = lockstep_days(args, run, domain)  # 1. a full lockstep day through the launcher

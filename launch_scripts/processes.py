@@ -2,8 +2,9 @@
 
 Every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (DDS never leaves loopback), a
 ``ROS_LOG_DIR`` inside the run's own folder, the Fast DDS profile next to this file, and the ROS domain
-it is given (tests pick a random one in 1-101). Nodes print ``READY ...`` on stdout when they are set
-up; ``wait_ready`` waits for that line.
+it is given (``choose_domain``: ``--domain``, else ``ROS_DOMAIN_ID`` when set, else a random one in 1-101;
+tests set their own random one). Nodes print ``READY ...`` on stdout when they are set up; ``wait_ready``
+waits for that line. ``LogRelay`` shows the nodes' warnings and errors on the launcher's console.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import random
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -22,8 +24,31 @@ BIN = Path(sys.executable).parent
 PROFILE = HERE / "fastdds_profile.xml"
 
 
+DOMAIN_IDS = range(0, 233)  # Fast DDS: 233 and above fail ("port number is too high")
+
+
 def random_domain() -> int:
     return random.SystemRandom().randint(1, 101)
+
+
+def choose_domain(given: int | None = None, environ: dict | None = None) -> int:
+    """The ROS domain of a run: the one given (``--domain``), else ``ROS_DOMAIN_ID`` when it is set, else a
+    random one in 1-101. ValueError, naming the value, when it is not a domain id."""
+    env = os.environ if environ is None else environ
+    if given is None and env.get("ROS_DOMAIN_ID", "").strip():
+        text = env["ROS_DOMAIN_ID"].strip()
+        try:
+            given = int(text)
+        except ValueError:
+            raise ValueError(f"ROS_DOMAIN_ID={text!r} is not a domain id (an integer in 0-232)") from None
+        where = f"ROS_DOMAIN_ID={text}"
+    else:
+        where = f"domain {given}"
+    if given is None:
+        return random_domain()
+    if given not in DOMAIN_IDS:
+        raise ValueError(f"{where} is out of range: ROS domain ids are 0-232 (1-101 avoid the ephemeral ports)")
+    return given
 
 
 def ros_env(domain_id: int, log_dir: Path, base: dict | None = None) -> dict[str, str]:
@@ -56,13 +81,18 @@ class NodeProcess:
         self.argv = argv
         self.log_path = run_dir / f"{name}.log"
         self._log = open(self.log_path, "ab")
+        self.log_start = self._log.tell()  # where this run's output starts in the (appended) log
         self.proc = subprocess.Popen(argv, env=env, stdout=self._log, stderr=subprocess.STDOUT, cwd=ROOT,
                                      start_new_session=True)
 
     @staticmethod
     def node(name: str, executable: str, params: dict | None, env: dict[str, str], run_dir: Path,
-             params_file: Path | None = None) -> "NodeProcess":
+             params_file: Path | None = None, namespace: str | None = None) -> "NodeProcess":
+        """A node executable with ``--ros-args``: ``namespace`` (``-r __ns:=/site1``: the node and its relative
+        topics move there), then the params file, then each parameter as ``-p``."""
         argv = [str(BIN / executable), "--ros-args"]
+        if namespace is not None:
+            argv += ["-r", f"__ns:={namespace}"]
         if params_file is not None:
             argv += ["--params-file", str(params_file)]  # before -p: a -p given earlier would lose to the file
         for k, v in (params or {}).items():
@@ -109,6 +139,71 @@ class NodeProcess:
         if self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait()
+
+
+SEVERE = ("[WARN]", "[ERROR]", "[FATAL]")  # rcutils' console format: [SEVERITY] [time] [node]: message
+
+
+def notable(line: str) -> bool:
+    """A node's output line the launcher shows on its console: a ROS log line at WARN, ERROR or FATAL, or a
+    node's one-line error (``mapper_node: error: ...``)."""
+    return line.startswith(SEVERE) or ": error: " in line
+
+
+class LogRelay:
+    """Shows, on the launcher's console, each node's warnings and errors (``notable`` lines of its log) with
+    the process name first; after ``limit`` lines of one process, one line says the rest are in its log."""
+
+    def __init__(self, procs: list[NodeProcess], out, limit: int = 20, period_s: float = 0.2):
+        self.procs, self.out, self.limit, self.period_s = procs, out, limit, period_s
+        self.offsets: dict[int, int] = {}
+        self.shown: dict[int, int] = {}
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+
+    def poll(self) -> None:
+        with self._lock:
+            for p in list(self.procs):
+                for line in self._new_lines(p):
+                    if notable(line):
+                        self._show(p, line)
+
+    def _new_lines(self, p: NodeProcess) -> list[str]:
+        start = self.offsets.get(id(p), p.log_start)
+        try:
+            with open(p.log_path, "rb") as f:
+                f.seek(start)
+                data = f.read()
+        except OSError:
+            return []
+        end = data.rfind(b"\n") + 1  # whole lines only: the rest is read next time
+        self.offsets[id(p)] = start + end
+        return data[:end].decode(errors="replace").splitlines()
+
+    def _show(self, p: NodeProcess, line: str) -> None:
+        n = self.shown.get(id(p), 0) + 1
+        self.shown[id(p)] = n
+        if n <= self.limit:
+            print(f"[{p.name}] {line}", file=self.out, flush=True)
+        elif n == self.limit + 1:
+            print(f"[{p.name}] ... further warnings and errors are in {p.log_path}", file=self.out, flush=True)
+
+    def start(self) -> "LogRelay":
+        def loop():
+            while not self._stop.wait(self.period_s):
+                self.poll()
+
+        self._thread = threading.Thread(target=loop, name="log-relay", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop the thread and show what the logs hold by now."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2)
+        self.poll()
 
 
 def _param(v) -> str:

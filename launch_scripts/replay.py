@@ -21,7 +21,7 @@ from pathlib import Path
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from launch_scripts.processes import NodeProcess, adopt_ros_env, random_domain, ros_env  # noqa: E402
+from launch_scripts.processes import NodeProcess, adopt_ros_env, choose_domain, ros_env  # noqa: E402
 
 
 def parse_args(argv=None):
@@ -36,7 +36,8 @@ def parse_args(argv=None):
                    help="closed loop: a model directory, default, reactive, static or random")
     p.add_argument("--timeout", type=float, default=5.0, help="open loop: seconds to wait for each answer")
     p.add_argument("--run-dir", default=None)
-    p.add_argument("--domain", type=int, default=None)
+    p.add_argument("--domain", type=int, default=None,
+                   help="ROS domain id (default: ROS_DOMAIN_ID when it is set, else random in 1-101)")
     p.add_argument("--json", action="store_true")
     return p.parse_args(argv)
 
@@ -72,8 +73,13 @@ def open_loop(args) -> int:
     if info_text is None or not states:
         print(f"replay: error: {args.bag} holds no /floor/info or no /floor/state messages", file=sys.stderr)
         return 2
+    try:
+        domain = choose_domain(args.domain)
+    except ValueError as exc:
+        print(f"replay: error: {exc}", file=sys.stderr)
+        return 2
     run_dir = Path(args.run_dir or tempfile.mkdtemp(prefix="replay_"))
-    env = ros_env(args.domain if args.domain is not None else random_domain(), run_dir / "ros_log")
+    env = ros_env(domain, run_dir / "ros_log")
     adopt_ros_env(env)
     return serve_to_mapper(args, env, run_dir, info_text, states, recorded)
 

@@ -5,7 +5,10 @@
 It waits until every node is ready (the mapper has accepted the floor, the recorder is subscribed), starts
 each day through ``/sim/start_day``, prints the day's metrics as they arrive and a table at the end, then
 stops everything with SIGINT (the bag is closed and valid). Ctrl-C does the same. The exit status is
-non-zero when any process failed. Logs and the bag are in the run directory (``--run-dir``).
+non-zero when any process failed. Logs and the bag are in the run directory (``--run-dir``); every node's
+warnings and errors are also shown on stderr, after the node's name (``[sim_node] [WARN] ...``). The sim waits
+for the recorder (its ``wait_for_subscribers``) before a day starts. The ROS domain is ``--domain``, else
+``ROS_DOMAIN_ID`` when it is set, else a random one in 1-101.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from pathlib import Path
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from launch_scripts.processes import ROOT, NodeProcess, adopt_ros_env, random_domain, ros_env  # noqa: E402
+from launch_scripts.processes import ROOT, LogRelay, NodeProcess, adopt_ros_env, choose_domain, ros_env  # noqa: E402
 
 
 class Interrupted(Exception):
@@ -30,8 +33,10 @@ class Interrupted(Exception):
 
 
 def parse_args(argv=None) -> argparse.Namespace:
+    from sim_node.config import DEFAULT_SCENARIO, SCENARIO_HELP
+
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--scenario", default="large_scale")
+    p.add_argument("--scenario", default=DEFAULT_SCENARIO, help=SCENARIO_HELP)
     p.add_argument("--group", type=int, default=1, help="induction group, numbered from 1")
     p.add_argument("--days", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
@@ -48,7 +53,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--bag", default=None, help="bag directory (default <run-dir>/bag)")
     p.add_argument("--no-record", action="store_true")
     p.add_argument("--no-mapper", action="store_true", help="run the sim alone: every step uses its fallback")
-    p.add_argument("--domain", type=int, default=None, help="ROS_DOMAIN_ID (default: random in 1-101)")
+    p.add_argument("--domain", type=int, default=None,
+                   help="ROS domain id (default: ROS_DOMAIN_ID when it is set, else random in 1-101)")
     p.add_argument("--json", action="store_true", help="print the days' metrics as JSON")
     p.add_argument("--ready-timeout", type=float, default=90.0)
     return p.parse_args(argv)
@@ -69,7 +75,7 @@ class Plan:
 def make_plan(args: argparse.Namespace) -> Plan:
     run_dir = Path(args.run_dir or ROOT / "runs" / f"sim_and_mapper_{dt.datetime.now().strftime('%Y%m%d_%H%M%S')}")
     run_dir.mkdir(parents=True, exist_ok=True)
-    domain = args.domain if args.domain is not None else random_domain()
+    domain = choose_domain(args.domain)
     env = ros_env(domain, run_dir / "ros_log")
     bag = Path(args.bag) if args.bag else run_dir / "bag"
     history_dates = [d for d in args.history_dates.split(",") if d] or [""]
@@ -101,6 +107,8 @@ class Launcher:
             "scenario": a.scenario, "group": a.group, "seed": a.seed, "mode": a.mode,
             "assignment_timeout_s": a.assignment_timeout, "step_period_s": a.step_period, "source": a.source,
             "history_dates": p.history_dates, "days": 0,
+            # the sim starts no day before the recorder hears it from its first message
+            "wait_for_subscribers": [""] if a.no_record else ["recorder"],
         }
         self.procs.append(NodeProcess.node("sim_node", "sim_node", sim_params, p.env, p.run_dir))
         if not a.no_mapper:
@@ -211,7 +219,11 @@ def print_results(args: argparse.Namespace, plan: Plan, days: list[dict], failed
 
 
 def run(args: argparse.Namespace) -> int:
-    plan = make_plan(args)
+    try:
+        plan = make_plan(args)
+    except ValueError as exc:  # a domain id out of range
+        print(f"sim_and_mapper: error: {exc}", file=sys.stderr, flush=True)
+        return 2
     adopt_ros_env(plan.env)
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -223,6 +235,7 @@ def run(args: argparse.Namespace) -> int:
     days: list[dict] = []
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     launcher.node = rclpy.create_node("sim_and_mapper_launcher")
+    relay = LogRelay(launcher.procs, sys.stderr).start()  # the nodes' warnings and errors, on this console
     try:
         launcher.start_processes()
         launcher.run_days(launcher.connect(), days)
@@ -234,6 +247,7 @@ def run(args: argparse.Namespace) -> int:
         failed.append(str(exc).splitlines()[0])
     finally:
         failed += launcher.shutdown()
+        relay.stop()
     print_results(args, plan, days, failed)
     return 130 if "interrupted" in failed else (1 if failed else 0)
 

@@ -11,8 +11,8 @@ apply it, and publishes what the step did; at the end of a day, the day's metric
 An assignment that is missing, late, stale (another day or step), duplicated, or infeasible (over the
 budget, outside the action range) is not applied: the fallback is applied instead (``fallback: reactive``,
 the reactive baseline on the same observation, or ``none``: no new chutes), logged, and counted in the
-day's metrics. ``/sim/start_day`` (std_srvs/Trigger) starts the next day; ``days`` > 0 runs that many at
-start-up. Parameters come from ``--ros-args --params-file`` and ``-p`` (see docs/topics.md).
+day's metrics. ``sim/start_day`` (std_srvs/Trigger) starts the next day; ``days`` > 0 runs that many at
+start-up. Parameters come from ``--ros-args --params-file`` and ``-p`` (``sim_node/params.py``, docs/topics.md).
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 import rclpy
+from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -30,34 +31,20 @@ from sim_node import topics as T
 from sim_node.config import ConfigError
 from sim_node.floor import FEATURE_NAMES
 from sim_node.node_runtime import StopFlag, node_process, parameters, publisher, run_main, subscription
+from sim_node.params import SIM_PARAMS
+from sim_node.readiness import missing_subscribers
 from sim_node.scenario import Scenario
 from sim_node.session import DaySession, DaySource
 
-PARAMS = {
-    "scenario": "large_scale",
-    "group": 1,
-    "source": "group",  # group: sample days from the group's distribution; history: replay history days
-    "history_dates": [""],  # source history: ISO dates of synthetic-history days, one per simulated day
-    "seed": 0,
-    "days": 0,
-    "mode": "lockstep",
-    "assignment_timeout_s": 2.0,
-    "step_period_s": 1.0,
-    "fallback": "reactive",
-    "start_date": "2025-01-06",
-    "wait_for_mapper_s": 10.0,
-    "exit_when_done": False,
-}
 INFO_PARAMS = ("mode", "seed", "group", "source", "fallback", "assignment_timeout_s", "step_period_s")
 PUBLISHED = (T.CLOCK, T.FLOOR_INFO, T.FLOOR_STATE, T.FLOOR_INDUCTION, T.FLOOR_OUTCOME, T.DAY_METRICS)
+NODE_NAME = "sim_node"  # the executable's name, so a params file keyed sim_node: applies
 
 
 class SimNode(Node):
     def __init__(self):
-        super().__init__("sim_node")
-        self.p = parameters(self, PARAMS)
-        if self.p["mode"] not in ("lockstep", "realtime"):
-            raise ConfigError(f"parameter mode must be lockstep or realtime, got {self.p['mode']!r}")
+        super().__init__(NODE_NAME)
+        self.p = parameters(self, SIM_PARAMS)
         self.scenario = Scenario.load(self.p["scenario"])
         self.cfg = self.scenario.config.floor
         p = self.p
@@ -65,7 +52,7 @@ class SimNode(Node):
         self.session = DaySession(self.scenario.floor(), p["fallback"])
         self.pub = {t: publisher(self, t) for t in PUBLISHED}
         self.assignment_sub = subscription(self, T.ASSIGNMENT, self.on_assignment)
-        self.create_service(Trigger, T.START_DAY_SERVICE, self.on_start_day)
+        self.create_service(Trigger, T.relative(T.START_DAY_SERVICE), self.on_start_day)
         self.mapper_seen = False
         subscription(self, T.MAPPER_INFO, self.on_mapper_info)
         self.stop = StopFlag()  # main() replaces it with the one its signal handlers set
@@ -132,6 +119,38 @@ class SimNode(Node):
             self.get_logger().warning(f"no mapper connected within {self.p['wait_for_mapper_s']} s; "
                                       "every step will use the fallback until one does")
 
+    def subscribers_missing(self) -> list[str]:
+        """What keeps a day from starting: declared subscribers (``wait_for_subscribers``) not yet subscribed to
+        floor/state, or subscriptions on the sim's topics not yet matched (``sim_node.readiness``)."""
+        graph = {pub.topic_name: [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                                  for i in self.get_subscriptions_info_by_topic(pub.topic_name)]
+                 for pub in self.pub.values()}
+        matched = {pub.topic_name: pub.get_subscription_count() for pub in self.pub.values()}
+        missing = missing_subscribers(self.p["wait_for_subscribers"], self.get_namespace(),
+                                      self.pub[T.FLOOR_STATE].topic_name, graph, matched)
+        info = self.pub[T.FLOOR_INFO]  # latched: a late joiner gets it some time after the match
+        if not missing and not info.wait_for_all_acked(Duration(seconds=0)):
+            missing.append(f"{info.topic_name} not yet acknowledged by every subscriber")
+        return missing
+
+    def wait_for_acks(self, timeout_s: float) -> None:
+        """Before exiting on its own: let every subscriber acknowledge what the sim published (the day's end),
+        for at most ``timeout_s`` in all."""
+        deadline = time.perf_counter() + timeout_s
+        for pub in self.pub.values():
+            pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.perf_counter())))
+
+    def wait_for_subscribers(self) -> None:
+        """Wait (up to wait_for_subscribers_s) for the declared subscribers, so they hear the day from its start."""
+        if not any(self.p["wait_for_subscribers"]):
+            return
+        deadline = time.perf_counter() + float(self.p["wait_for_subscribers_s"])
+        self._spin_until(deadline, lambda: not self.subscribers_missing())
+        missing = self.subscribers_missing()
+        if missing:
+            self.get_logger().warning(f"starting day {self.day} without every declared subscriber after "
+                                      f"{self.p['wait_for_subscribers_s']} s: {'; '.join(missing)}")
+
     def run_day(self) -> None:
         self.day += 1
         self.running = True
@@ -142,6 +161,7 @@ class SimNode(Node):
         lockstep = self.p["mode"] == "lockstep"
         if lockstep and self.mapper_seen and not self.mapper_connected():
             self.wait_for_mapper()  # a mapper announced itself (now or on an earlier day): let its endpoints match
+        self.wait_for_subscribers()
         day_t0 = time.perf_counter()
         wait_s = float(self.p["assignment_timeout_s"] if lockstep else self.p["step_period_s"])
         next_tick = time.perf_counter()
@@ -194,7 +214,7 @@ class SimNode(Node):
 
 def main(args=None) -> int:
     def body() -> int:
-        with node_process("sim_node", SimNode, args, (ConfigError,)) as (node, stop):
+        with node_process(NODE_NAME, SimNode, args, (ConfigError,)) as (node, stop):
             node.stop = stop  # the day loop checks it between steps and while waiting
             print("READY sim_node", flush=True)
             auto = int(node.p["days"])
@@ -206,12 +226,13 @@ def main(args=None) -> int:
                     node.queued -= 1
                     node.run_day()
                     if node.queued == 0 and auto > 0 and node.p["exit_when_done"]:
+                        node.wait_for_acks(2.0)
                         break
                 else:
                     rclpy.spin_once(node, timeout_sec=0.1)
             return 0
 
-    return run_main("sim_node", body)
+    return run_main(NODE_NAME, body)
 
 
 if __name__ == "__main__":

@@ -23,7 +23,11 @@ from sim_node.config import FloorConfig, ScenarioConfig, from_mapping
 from sim_node.errors import InputError
 from sim_node.floor import DayMetrics, FloorObservation
 
-# topic -> message type
+# Topic names. The contract names its topics relative to the node's namespace (``relative``: ``floor/state``),
+# so ``-r __ns:=/site1`` moves a node's topics with it (``/site1/floor/state``) and two floors can share a graph.
+# The constants are the names resolved in the default namespace ``/``: what the nodes use there, what bags
+# recorded there hold, and what the bag readers look up. ``/clock`` is absolute, as ROS has it: a node with
+# ``use_sim_time`` reads only ``/clock`` (floors sharing a graph share it; see docs/topics.md, "Namespaces").
 CLOCK = "/clock"
 FLOOR_INFO = "/floor/info"
 FLOOR_STATE = "/floor/state"
@@ -58,6 +62,35 @@ RECORDED = (
     MAPPER_LATENCY,
     MAPPER_INFO,
 )
+
+ABSOLUTE = frozenset({CLOCK})  # names that stay absolute in every namespace
+
+
+def relative(topic: str) -> str:
+    """The name a node gives a contract topic: relative (``floor/state``), resolved in its namespace by rcl;
+    ``/clock`` stays absolute."""
+    return topic if topic in ABSOLUTE else topic.lstrip("/")
+
+
+def contract_topic(name: str) -> str:
+    """The contract topic (as the constants spell it) that ``name`` denotes: ``floor/state`` and ``/floor/state``
+    are both FLOOR_STATE, ``clock`` is ``/clock``; TopicError naming the contract's topics if it is none."""
+    full = "/" + name.lstrip("/")
+    if full not in TYPES:
+        names = ", ".join(relative(t) for t in TYPES)
+        raise TopicError(f"{name!r} is not a topic of the contract ({names})")
+    return full
+
+
+def resolve(topic: str, namespace: str = "/") -> str:
+    """The fully qualified name of a contract topic (or service) for a node in ``namespace``:
+    ``resolve(FLOOR_STATE, "/site1")`` is ``/site1/floor/state``; ``/clock`` is ``/clock`` everywhere."""
+    if not namespace.startswith("/"):
+        raise TopicError(f"namespace {namespace!r} must be absolute (start with /)")
+    if topic in ABSOLUTE:
+        return topic
+    return f"{namespace.rstrip('/')}/{relative(topic)}"
+
 
 STATE_FIELDS = (
     "step", "day", "chutes_available", "chutes_assigned", "recirculated_total", "recirculated_last",

@@ -288,7 +288,9 @@ def test_the_launcher_fails_when_a_node_fails(tmp_path):
            "--run-dir", str(tmp_path / "run"), "--domain", str(DOMAIN)]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=180, env=dict(os.environ))
     assert r.returncode == 1, r.stdout + r.stderr
-    assert "mapper_node exited with status 3" in r.stderr and "no_such_model" in r.stderr
+    # a model path that is not a directory is a bad parameter: status 2 at start-up, relayed by the launcher
+    assert "mapper_node exited with status 2" in r.stderr and "no_such_model" in r.stderr
+    assert "[mapper_node] mapper_node: error: parameter model = " in r.stderr
 
 
 def test_the_mapper_refuses_a_model_for_another_floor(tmp_path):

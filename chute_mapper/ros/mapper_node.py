@@ -1,8 +1,8 @@
 """``mapper_node``: the trained DRMARL policy on the topic contract.
 
-A thin adapter: it learns the floor from ``/floor/info`` (latched), loads the model (``model``: a model
+A thin adapter: it learns the floor from ``floor/info`` (latched), loads the model (``model``: a model
 directory, or ``default``: the shipped model for the floor's scenario) and refuses to start, with a
-message naming both sides, if the model does not fit that floor. Then, for every ``/floor/state``, it
+message naming both sides, if the model does not fit that floor. Then, for every ``floor/state``, it
 computes Q' for every destination, solves the integer program (``solver``: ``dp`` or ``ortools``) and
 publishes the assignment for that (day, step) and its decision latency. A state that breaks the contract or
 the floor (docs/topics.md, "What the mapper refuses") is refused with its reason in the log and counted
@@ -23,17 +23,18 @@ from std_msgs.msg import String
 from chute_mapper.learning.deployment import warning as deployment_warning
 from chute_mapper.learning.learned_policy import Decision, VDNPolicy, set_torch_threads
 from chute_mapper.learning.model_io import resolve_model
-from chute_mapper.mapping.allocation import SOLVERS, AllocationError
+from chute_mapper.mapping.allocation import AllocationError
+from chute_mapper.ros.params import MAPPER_PARAMS
 from sim_node import topics as T
 from sim_node.config import ConfigError, ScenarioConfig
 from sim_node.errors import InputError
 from sim_node.node_runtime import node_process, parameters, publisher, run_main, subscription
 
-PARAMS = {"model": "default", "solver": "dp", "torch_threads": 1}
+NODE_NAME = "mapper_node"  # the executable's name, so a params file keyed mapper_node: applies
 
 
 def info_summary(path, manifest, solver: str, scenario_name: str) -> dict:
-    """What ``/mapper/info`` says about the model it serves, with the not-worth-deploying warning if it has one."""
+    """What ``mapper/info`` says about the model it serves, with the not-worth-deploying warning if it has one."""
     summary = {"model": str(path), "name": manifest.name, "algo": manifest.algo,
                "group_selection": manifest.group_selection, "solver": solver, "scenario": scenario_name}
     not_worth = deployment_warning(manifest)
@@ -43,7 +44,7 @@ def info_summary(path, manifest, solver: str, scenario_name: str) -> dict:
 
 
 def floor_policy(info_text: str, model: str, solver: str) -> tuple[ScenarioConfig, Path, VDNPolicy]:
-    """The floor a ``/floor/info`` text describes and the policy that serves it.
+    """The floor a ``floor/info`` text describes and the policy that serves it.
 
     Raises InputError (TopicError, ConfigError, ModelError) naming what is wrong: the mapper cannot start."""
     scenario = T.scenario_from_info(T.parse_floor_info(info_text))
@@ -52,7 +53,7 @@ def floor_policy(info_text: str, model: str, solver: str) -> tuple[ScenarioConfi
 
 
 def decide_state(policy: VDNPolicy, msg) -> tuple[int, int, Decision]:
-    """(step, day, decision) for one ``/floor/state`` message; TopicError, naming the field and the value,
+    """(step, day, decision) for one ``floor/state`` message; TopicError, naming the field and the value,
     when the state breaks the contract or the floor."""
     table = T.parse_table(msg, T.STATE_FIELDS)
     obs = T.observation_from_table(table, policy.cfg)
@@ -62,10 +63,8 @@ def decide_state(policy: VDNPolicy, msg) -> tuple[int, int, Decision]:
 
 class MapperNode(Node):
     def __init__(self):
-        super().__init__("chute_mapper")
-        self.p = parameters(self, PARAMS)
-        if self.p["solver"] not in SOLVERS:
-            raise ConfigError(f"parameter solver must be dp or ortools, got {self.p['solver']!r}")
+        super().__init__(NODE_NAME)
+        self.p = parameters(self, MAPPER_PARAMS, self.on_parameter)
         set_torch_threads(self.p["torch_threads"])
         self.policy: VDNPolicy | None = None
         self.fatal: str | None = None
@@ -76,6 +75,12 @@ class MapperNode(Node):
         self.pub_info = publisher(self, T.MAPPER_INFO)
         subscription(self, T.FLOOR_INFO, self.on_info)
         subscription(self, T.FLOOR_STATE, self.on_state)
+
+    def on_parameter(self, name: str, value) -> None:
+        """A parameter set at run time (only the writable ones get here: ``chute_mapper/ros/params.py``)."""
+        if name == "torch_threads":
+            set_torch_threads(value)
+        self.get_logger().info(f"parameter {name} set to {value!r}")
 
     @property
     def ready(self) -> bool:
@@ -122,7 +127,7 @@ class MapperNode(Node):
 
 def main(args=None) -> int:
     def body() -> int:
-        with node_process("mapper_node", MapperNode, args, (ConfigError,)) as (node, stop):
+        with node_process(NODE_NAME, MapperNode, args, (ConfigError,)) as (node, stop):
             announced = False
             while not stop:
                 rclpy.spin_once(node, timeout_sec=0.1)
@@ -135,7 +140,7 @@ def main(args=None) -> int:
                     announced = True
             return 0
 
-    return run_main("mapper_node", body)
+    return run_main(NODE_NAME, body)
 
 
 if __name__ == "__main__":

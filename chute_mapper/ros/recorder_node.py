@@ -3,7 +3,8 @@
 Messages arrive serialised (raw subscriptions) and are written as they are; log times are simulated time
 (the latest ``/clock``; messages heard before the first clock get its time). The bag is flushed about
 once a second, so a killed recorder loses at most about a second; SIGINT/SIGTERM close it properly
-(``metadata.yaml`` and the MCAP summary).
+(``metadata.yaml`` and the MCAP summary). Each topic is written under its name on the graph, resolved in the
+recorder's namespace: ``/floor/state`` in the default namespace, as every bag so far has it.
 """
 
 from __future__ import annotations
@@ -20,35 +21,35 @@ from rosgraph_msgs.msg import Clock
 
 from chute_mapper.bag.bagfile import BagError, BagWriter
 from chute_mapper.bag.recorded import bag_qos
+from chute_mapper.ros.params import RECORDER_PARAMS
 from sim_node import topics as T
 from sim_node.node_runtime import node_process, parameters, run_main, subscription
 
-PARAMS = {"output": "", "topics": list(T.RECORDED), "flush_period_s": 1.0}
+NODE_NAME = "recorder"  # the executable's name, so a params file keyed recorder: applies
 
 
 class RecorderNode(Node):
     def __init__(self):
-        super().__init__("recorder")
-        p = parameters(self, PARAMS)
+        super().__init__(NODE_NAME)
+        p = parameters(self, RECORDER_PARAMS)
         out = p["output"] or f"bags/recording_{dt.datetime.now().strftime('%Y%m%d_%H%M%S')}"
-        self.topics = list(p["topics"])
-        unknown = [t for t in self.topics if t not in T.TYPES]
-        if unknown:
-            raise BagError(f"parameter topics: {unknown} are not in the topic contract ({', '.join(T.TYPES)})")
+        self.topics = list(dict.fromkeys(T.contract_topic(t) for t in p["topics"]))  # as the constants spell them
         self.writer = BagWriter(out)
-        for t in self.topics:
-            self.writer.add_topic(t, T.TYPES[t], bag_qos(t))
         self.sim_ns: int | None = None
         self.pending: list[tuple[str, bytes]] = []
         self.received = {t: 0 for t in self.topics}
+        self.bag_names: dict[str, str] = {}  # contract topic -> its name on the graph and in the bag
         for t in self.topics:
             depth = None if t in T.LATCHED else T.RECORDER_DEPTH
-            subscription(self, t, self._callback(t), depth, raw=True)
+            sub = subscription(self, t, self._callback(t), depth, raw=True)
+            self.bag_names[t] = sub.topic_name  # resolved by rcl in this node's namespace, remappings applied
+            self.writer.add_topic(sub.topic_name, T.TYPES[t], bag_qos(t))
         self.create_timer(float(p["flush_period_s"]), self.writer.flush)
         self.get_logger().info(f"recording {len(self.topics)} topics to {self.writer.path}")
 
     def _callback(self, topic: str):
         def cb(data: bytes) -> None:
+            name = self.bag_names[topic]
             if topic == T.CLOCK:
                 self.sim_ns = T.clock_ns(deserialize_message(data, Clock))
                 for tp, d in self.pending:
@@ -56,9 +57,9 @@ class RecorderNode(Node):
                 self.pending.clear()
             self.received[topic] += 1
             if self.sim_ns is None:
-                self.pending.append((topic, data))
+                self.pending.append((name, data))
             else:
-                self.writer.write(topic, data, self.sim_ns)
+                self.writer.write(name, data, self.sim_ns)
 
         return cb
 
@@ -72,7 +73,7 @@ class RecorderNode(Node):
 
 def main(args=None) -> int:
     def body() -> int:
-        with node_process("recorder", RecorderNode, args, (BagError,)) as (node, stop):
+        with node_process(NODE_NAME, RecorderNode, args, (BagError,)) as (node, stop):
             print(f"READY recorder {node.writer.path}", flush=True)
             while not stop:
                 rclpy.spin_once(node, timeout_sec=0.1)
@@ -83,7 +84,7 @@ def main(args=None) -> int:
             print(f"recorder: closed {path} ({sum(node.received.values())} messages)", flush=True)
             return 0
 
-    return run_main("recorder", body)
+    return run_main(NODE_NAME, body)
 
 
 if __name__ == "__main__":
