@@ -16,6 +16,7 @@ from chute_mapper.learning.manifest import Manifest
 from chute_mapper.mapping.baselines import ReactivePolicy
 from chute_mapper.mapping.evaluation import evaluate, summarise
 from chute_mapper.mapping.tuning import load_tuned
+from sim_node.config import ScenarioConfig
 from sim_node.scenario import Scenario
 from sim_node.seeds import VALIDATION_SEED
 
@@ -59,3 +60,13 @@ def warning(manifest: Manifest) -> str | None:
     return (f"this model does not beat the tuned reactive rule on validation days (model: mean {100 * m['mean']:.2f}%, "
             f"worst group {100 * m['worst']:.2f}%; tuned reactive: mean {100 * t['mean']:.2f}%, worst group "
             f"{100 * t['worst']:.2f}%): the floor is better off with `tuned_reactive`")
+
+
+def scenario_warning(manifest: Manifest, config: ScenarioConfig) -> str | None:
+    """One line when the model was trained on a floor of the same shape but other parameters (another scenario
+    digest): the mapper logs it, ``chute-mapper evaluate`` prints it; each after "model PATH "."""
+    trained = manifest.scenario_digest
+    if not trained or trained == config.digest():
+        return None
+    return (f"was trained on scenario '{manifest.scenario_name}' digest {trained}; this floor is '{config.name}' "
+            f"digest {config.digest()} (same shape, other parameters)")

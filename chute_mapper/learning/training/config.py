@@ -66,6 +66,9 @@ class TrainConfig:
     warm_start_updates: int = 0
     imitation_margin: float = 0.1  # in scaled reward units: how far the rule's action must lead every other
     imitation_weight: float = 1.0
+    # DQfD keeps the large-margin loss on during RL: each update adds this weight of it on a batch of the warm
+    # start's demonstrations (0: the warm start alone)
+    imitation_weight_rl: float = 0.0
     eval_every: int = 0  # episodes between validation runs (0: never)
     eval_days: int = 1  # validation days per group at each of those runs
     checkpoint_every: int = 25  # episodes between saved training states a stopped run resumes from (0: never)

@@ -53,9 +53,11 @@ class VDNLearner:
         """max over feasible joint actions of the target network's joint Q, for each state: (K,)."""
         return state_values(self.target, features, budgets)
 
-    def update(self, batch: Batch, imitation: float = 0.0) -> float:
+    def update(self, batch: Batch, imitation: float = 0.0, demos: Batch | None = None,
+               demo_weight: float = 0.0) -> float:
         """One gradient step on ``batch``; ``imitation`` > 0 adds that weight of DQfD's large-margin loss, which
-        makes each agent's Q' prefer the action taken in ``batch`` (a demonstration) by ``cfg.imitation_margin``."""
+        makes each agent's Q' prefer the action taken in ``batch`` (a demonstration) by ``cfg.imitation_margin``;
+        ``demos`` adds ``demo_weight`` times that loss on a batch of demonstrations (DQfD during RL)."""
         s = torch.from_numpy(batch.s)
         a = torch.from_numpy(batch.a)
         r = torch.from_numpy(batch.r)  # (B, N)
@@ -89,6 +91,9 @@ class VDNLearner:
         loss = self.loss_fn(pred, y)
         if imitation > 0:
             loss = loss + imitation * margin_loss(q_s, a, self.cfg.imitation_margin)
+        if demos is not None and demo_weight > 0:
+            q_d = self.net(torch.from_numpy(demos.s))
+            loss = loss + demo_weight * margin_loss(q_d, torch.from_numpy(demos.a), self.cfg.imitation_margin)
         self.opt.zero_grad()
         loss.backward()
         nn.utils.clip_grad_norm_(self.net.parameters(), self.cfg.grad_clip)

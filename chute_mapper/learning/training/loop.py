@@ -175,7 +175,10 @@ def _run_days(parts: dict, scenario: Scenario, cfg: TrainConfig, seed: int, ep: 
             result.env_steps += 1
             result.simulated_steps += step.simulated_steps
             if result.env_steps > cfg.learning_starts and result.env_steps % cfg.train_every == 0:
-                losses.append(learner.update(buffer.sample(cfg.batch_size)))
+                dqfd = cfg.imitation_weight_rl and len(parts["demos"])
+                demos = parts["demos"].sample(cfg.batch_size) if dqfd else None
+                losses.append(learner.update(buffer.sample(cfg.batch_size), demos=demos,
+                                             demo_weight=cfg.imitation_weight_rl))
     wall = time.perf_counter() - t0
     rows = [curve_row(ep + k, result, learner.updates, wall, eps, groups[k], float(returns[k]), floors[k].metrics(),
                       losses) for k in range(K)]
@@ -206,8 +209,9 @@ def warm_start(parts: dict, scenario: Scenario, cfg: TrainConfig, seed: int, gro
             obs = floor.observe()
             feats2 = obs_set.features(obs)
             kept = np.where(out.released, 0, a)
-            parts["buffer"].add(Transition(feats, a, out.rewards * scale, feats2, obs.budget, floor.done, floor.group,
-                                           kept))
+            tr = Transition(feats, a, out.rewards * scale, feats2, obs.budget, floor.done, floor.group, kept)
+            parts["buffer"].add(tr)
+            parts["demos"].add(tr)
             feats = feats2
     for _ in range(cfg.warm_start_updates):
         parts["learner"].update(parts["buffer"].sample(cfg.batch_size), imitation=cfg.imitation_weight)
@@ -233,6 +237,8 @@ def _parts(scenario: Scenario, cfg: TrainConfig, selector: GroupSelector, seed: 
         "rng": np.random.default_rng([seed, 1]),
         "controller": controller,
         "buffer": transition_buffer(cfg.buffer_size, shape.n_agents, shape.n_features, seed=[seed, 3]),
+        "demos": transition_buffer(max(1, cfg.warm_start_days * scenario.config.floor.n_steps), shape.n_agents,
+                                   shape.n_features, seed=[seed, 4]),
         "best": Checkpoints(scenario, cfg, floors[0], eval_groups, observation),
     }
 

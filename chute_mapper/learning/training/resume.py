@@ -42,21 +42,23 @@ class RunState:
 def _generators(parts: dict[str, Any]) -> dict[str, np.random.Generator]:
     ctl, sel = parts["controller"], parts["selector"]
     gens = {"episodes": parts["rng"], "exploration": ctl.rng, "uniform": ctl._uniform.rng,
-            "buffer": parts["buffer"].rng}
+            "buffer": parts["buffer"].rng, "demos": parts["demos"].rng}
     if isinstance(getattr(sel, "rng", None), np.random.Generator):
         gens["selector"] = sel.rng
     return gens
 
 
 def _tensors(parts: dict[str, Any]) -> tuple[dict[str, torch.Tensor], dict]:
-    learner, buffer, best = parts["learner"], parts["buffer"], parts["best"]
+    learner, best = parts["learner"], parts["best"]
     t = {f"net.{k}": v for k, v in learner.net.state_dict().items()}
     t.update({f"target.{k}": v for k, v in learner.target.state_dict().items()})
     opt = learner.opt.state_dict()
     for i, st in opt["state"].items():
         t.update({f"opt.{i}.{k}": v if torch.is_tensor(v) else torch.tensor(v) for k, v in st.items()})
-    for name, arr in zip(buffer.record._fields, buffer.arrays):
-        t[f"buffer.{name}"] = torch.from_numpy(np.ascontiguousarray(arr[:buffer.size]))
+    for key in ("buffer", "demos"):  # the replay buffer and the warm start's demonstrations
+        buf = parts[key]
+        for name, arr in zip(buf.record._fields, buf.arrays):
+            t[f"{key}.{name}"] = torch.from_numpy(np.ascontiguousarray(arr[:buf.size]))
     if best.best_state is not None:
         t.update({f"best.{k}": v for k, v in best.best_state.items()})
     sel = parts["selector"]
@@ -78,6 +80,7 @@ def save_checkpoint(run_dir: Path, identity: dict, state: RunState, parts: dict[
         "format": FORMAT, "identity": identity, "episode": state.episode, "env_steps": state.env_steps,
         "simulated_steps": state.simulated_steps, "wall_s": state.wall_s, "rows": state.rows,
         "updates": parts["learner"].updates, "buffer": {"size": parts["buffer"].size, "pos": parts["buffer"].pos},
+        "demos": {"size": parts["demos"].size, "pos": parts["demos"].pos},
         "optimizer_groups": groups, "best": {"score": best.best_score, "episode": best.best_episode,
                                               "kept": best.best_state is not None, "warm_row": best.warm_row},
         "generators": {k: g.bit_generator.state for k, g in _generators(parts).items()},
@@ -104,7 +107,7 @@ def load_checkpoint(run_dir: Path, identity: dict, parts: dict[str, Any]) -> Run
         raise ConfigError(f"{path} was written by another training run (other seed, settings or algorithm); "
                           "remove it to train from the start")
     t = load_file(str(path / "state.safetensors"))
-    learner, buffer, best = parts["learner"], parts["buffer"], parts["best"]
+    learner, best = parts["learner"], parts["best"]
     learner.net.load_state_dict({k[4:]: v for k, v in t.items() if k.startswith("net.")})
     learner.target.load_state_dict({k[7:]: v for k, v in t.items() if k.startswith("target.")})
     opt_state: dict[int, dict] = {}
@@ -114,15 +117,18 @@ def load_checkpoint(run_dir: Path, identity: dict, parts: dict[str, Any]) -> Run
             opt_state.setdefault(int(i), {})[name] = v
     learner.opt.load_state_dict({"state": opt_state, "param_groups": meta["optimizer_groups"]})
     learner.updates = int(meta["updates"])
-    size = int(meta["buffer"]["size"])
-    for name, arr in zip(buffer.record._fields, buffer.arrays):
-        arr[:size] = t[f"buffer.{name}"].numpy()
-    buffer.size, buffer.pos = size, int(meta["buffer"]["pos"])
+    for key in ("buffer", "demos"):
+        kept = meta.get(key, {"size": 0, "pos": 0})  # checkpoints written before demonstrations were kept: none
+        buf, size = parts[key], int(kept["size"])
+        for name, arr in zip(buf.record._fields, buf.arrays):
+            arr[:size] = t[f"{key}.{name}"].numpy()
+        buf.size, buf.pos = size, int(kept["pos"])
     b = meta["best"]
     best.best_score, best.best_episode, best.warm_row = float(b["score"]), b["episode"], b.get("warm_row", {})
     best.best_state = {k[5:]: v for k, v in t.items() if k.startswith("best.")} if b["kept"] else None
     for k, g in _generators(parts).items():
-        g.bit_generator.state = meta["generators"][k]
+        if k in meta["generators"]:  # "demos" is absent from checkpoints written before it existed
+            g.bit_generator.state = meta["generators"][k]
     torch.set_rng_state(t["torch_rng"])
     if hasattr(parts["selector"], "load_state"):
         parts["selector"].load_state({k[9:]: v for k, v in t.items() if k.startswith("selector.")}, meta["selector"])
