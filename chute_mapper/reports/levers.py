@@ -45,8 +45,10 @@ LEVERS: tuple[tuple[str, str, dict], ...] = (
     ("+ reactive_hint", "the tuned rule's proposal in the observation", {**LOCKSTEP, **HINT}),
     ("+ warm start", "imitate the tuned rule first (42 days, 1,500 updates), then explore less",
      {**LOCKSTEP, **HINT, **WARM}),
-    ("+ DQfD during RL", "keep the imitation loss on the rule's days at every update (weight 10), explore less still",
-     {**LOCKSTEP, **HINT, **WARM, "imitation_weight_rl": 10.0, "eps_start": 0.1, "eps_end": 0.02}),
+    ("+ DQfD during RL", "imitate longer (3,000 updates, lr 1e-3), keep the imitation loss on the rule's days at "
+     "every update (weight 10), explore less still",
+     {**LOCKSTEP, **HINT, **WARM, "warm_start_updates": 3000, "lr": 0.001, "imitation_weight_rl": 10.0,
+      "eps_start": 0.1, "eps_end": 0.02}),
 )
 
 
