@@ -12,6 +12,7 @@ import json
 import shlex
 import sys
 from pathlib import Path
+from statistics import median
 from typing import Sequence
 
 from tqdm import tqdm
@@ -20,8 +21,10 @@ from chute_mapper.learning.model_io import ModelError, resolve_model
 from chute_mapper.mapping.baselines import BASELINES, ForecastStaticPolicy, forecast_distribution, make_baseline
 from chute_mapper.mapping.evaluation import format_table
 from chute_mapper.mapping.runner import RunResult, simulate
+from sim_node.arguments import OneLineParser, argument, int_list
 from sim_node.config import DEFAULT_SCENARIO, SCENARIO_HELP, ConfigError
 from sim_node.errors import InputError
+from sim_node.params import at_least, directory_path
 from sim_node.scenario import Scenario
 
 SUMMARY = (
@@ -171,10 +174,13 @@ def cmd_train(args: argparse.Namespace) -> int:
         from chute_mapper.bag.bagfile import BagError
         from chute_mapper.learning.training.offline import load_recorded, transitions
 
+        held: list[str] = []  # a bag skipped: said once the others load (a failure names every reason itself)
         try:
-            data = load_recorded(args.from_bags, args.grouping, strict=args.strict)
+            data = load_recorded(args.from_bags, args.grouping, strict=args.strict, log=held.append)
         except (BagError, ConfigError) as exc:
             raise UsageError(str(exc)) from None
+        for line in held:
+            print(line, file=sys.stderr)
         scenario = data.scenario
         seed_transitions = transitions(data, reward_scale(scenario))
         extra = {"from_bags": {
@@ -186,6 +192,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         print(f"{len(data.days)} recorded days from {len(data.bags)} bag(s) in {len(scenario.groups)} groups "
               f"({', '.join(scenario.groups.labels)}); {len(seed_transitions)} recorded transitions seed the "
               "replay buffer" + (f"; skipped {len(data.skipped)} bag(s)" if data.skipped else ""))
+        print(_recorded_days_against_default(data))
     else:
         scenario = _load_scenario(args.scenario)
     try:
@@ -213,6 +220,10 @@ def cmd_train(args: argparse.Namespace) -> int:
             run = run_job(job)
     except (ConfigError, ModelError) as exc:
         raise UsageError(str(exc)) from None
+    if args.from_bags:  # the groups it learned from the recorded days, for its shift monitor
+        from chute_mapper.learning.monitor_io import attach_groups
+
+        attach_groups(run.path, scenario.groups)
     print(f"wrote {run.path} ({run.manifest.kind}, {run.manifest.training.wall_s:.1f} s of training)")
     ev = run.manifest.evaluation
     if ev and "mean_recirculation_rate" in ev:
@@ -227,13 +238,36 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _warn_if_not_worth_deploying(policy, path: Path) -> None:
-    from chute_mapper.learning.deployment import warning
+def _recorded_days_against_default(data) -> str:
+    """Which recorded days fall outside the ambiguity set of the recorded floor's shipped default model (its shift
+    monitor flags them): a line for ``train --from-bags``."""
+    from chute_mapper.learning.monitor_io import load_monitor
+
+    cfg = data.scenario.config
+    try:
+        path = resolve_model("default", cfg.name)
+        monitor = load_monitor(path, cfg.floor)
+    except InputError as exc:
+        return f"shift check against the default model skipped: {exc}"
+    flagged = [d for d in data.days if monitor.run_day(d.arrivals)[-1].flagged_since is not None]
+    head = (f"retraining recommended: {len(flagged)} of {len(data.days)} recorded days fall outside the default "
+            f"model's set" if flagged else f"all {len(data.days)} recorded days are inside the default model's set")
+    dates = ", ".join(d.date.isoformat() for d in flagged[:8]) + (" ..." if len(flagged) > 8 else "")
+    return (f"{head} ({path}; its shift monitor, false-alarm rate {monitor.calibration.alpha:g} per in-set day)"
+            + (f": {dates}" if flagged else ""))
+
+
+def _warn_if_not_worth_deploying(policy, path: Path, scenario: Scenario) -> None:
+    """The model's warnings, as the mapper gives them: not better than the tuned rule; trained on another floor."""
+    from chute_mapper.learning.deployment import scenario_warning, warning
 
     manifest = getattr(policy, "manifest", None)
     text = warning(manifest) if manifest is not None else None
     if text:
         print(f"chute-mapper: warning: {path}: {text}", file=sys.stderr, flush=True)
+    other_floor = scenario_warning(manifest, scenario.config) if manifest is not None else None
+    if other_floor:
+        print(f"chute-mapper: warning: model {path} {other_floor}", file=sys.stderr, flush=True)
 
 
 def _policies_to_evaluate(args: argparse.Namespace, scenario: Scenario, seeds: list[int]) -> list:
@@ -242,6 +276,8 @@ def _policies_to_evaluate(args: argparse.Namespace, scenario: Scenario, seeds: l
 
     cfg = scenario.config.floor
     policies = []
+    if args.guard != "off" and not args.model:
+        raise UsageError(f"--guard {args.guard} guards the --model policies; give --model DIR|default")
     for spec in args.model or []:
         path = resolve_model(spec, scenario.name)
         try:
@@ -250,8 +286,8 @@ def _policies_to_evaluate(args: argparse.Namespace, scenario: Scenario, seeds: l
             raise UsageError(str(exc)) from None
         if spec == "default":
             pol.name = f"default ({pol.name})"
-        _warn_if_not_worth_deploying(pol, path)
-        policies.append(pol)
+        _warn_if_not_worth_deploying(pol, path, scenario)
+        policies.append(_guarded(pol, path, args.guard, scenario) if args.guard != "off" else pol)
     for name in [p for p in (args.policy or "").split(",") if p]:
         try:
             if name == "static":
@@ -265,14 +301,25 @@ def _policies_to_evaluate(args: argparse.Namespace, scenario: Scenario, seeds: l
     return policies
 
 
+def _guarded(policy, path: Path, guard: str, scenario: Scenario):
+    """``policy`` behind its model's shift monitor, handing the day to ``guard`` once the monitor flags it."""
+    from chute_mapper.learning.monitor_io import load_monitor
+    from chute_mapper.mapping.guard import guarded
+
+    cfg = scenario.config.floor
+    return guarded(policy, load_monitor(path, cfg), guard, cfg, scenario.name)
+
+
 def _evaluate_all(args: argparse.Namespace, scenario: Scenario, policies: list, groups: list[int],
                   seeds: list[int]) -> dict:
-    """Each policy's per-group results, by a name unique among them; a progress bar on stderr over all test days."""
-    from chute_mapper.mapping.evaluation import evaluate
+    """Each policy's per-group results, by a name unique among them; a progress bar on stderr over all test days.
+    With --out-of-set, the groups are the out-of-set cases (mapping/shift_cases.py) instead."""
+    from chute_mapper.mapping.evaluation import evaluate, evaluate_distributions
 
     floor = scenario.floor()
+    cases = _out_of_set(scenario) if args.out_of_set else None
     results = {}
-    total = len(policies) * len(groups) * len(seeds) * args.days
+    total = len(policies) * (len(cases) if cases else len(groups)) * len(seeds) * args.days
     with tqdm(total=total, desc="evaluate", unit="day", file=sys.stderr, disable=args.no_progress, leave=False,
               dynamic_ncols=True) as bar:
         for pol in policies:
@@ -280,9 +327,31 @@ def _evaluate_all(args: argparse.Namespace, scenario: Scenario, policies: list, 
             while name in results:  # two models of the same name: tell them apart
                 name, k = f"{pol.name} #{k}", k + 1
             bar.set_postfix_str(name)
-            results[name] = evaluate(floor, pol, groups, args.days, seeds, scenario.groups.labels,
-                                     on_day=lambda done, n: bar.update(1))
+            if cases:
+                results[name] = evaluate_distributions(scenario.config.floor, pol, cases, args.days, seeds,
+                                                       on_day=lambda done, n: bar.update(1))
+            else:
+                results[name] = evaluate(floor, pol, groups, args.days, seeds, scenario.groups.labels,
+                                         on_day=lambda done, n: bar.update(1))
     return results
+
+
+def _out_of_set(scenario: Scenario) -> list:
+    from chute_mapper.mapping.shift_cases import out_of_set_cases
+
+    return out_of_set_cases(scenario)
+
+
+def _guard_summary(results: dict) -> dict:
+    """For each guarded policy: on how many test days the guard took over, and from which steps."""
+    out = {}
+    for name, rows in results.items():
+        reports = [rep for r in rows for rep in r.reports if "switches" in rep]
+        if reports:
+            steps = [rep["guard_from"] for rep in reports if rep["guard_from"] is not None]
+            out[name] = {"days": len(reports), "switched_days": len(steps), "guard_from_steps": steps,
+                         "monitor_errors": sum(rep["monitor_error"] is not None for rep in reports)}
+    return out
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -291,6 +360,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from chute_mapper.reports.plots import bars_by_group
 
     scenario = _load_scenario(args.scenario)
+    if args.out_of_set and args.groups != "all":
+        raise UsageError(f"--groups {args.groups}: --out-of-set tests on the out-of-set cases, not on groups")
     try:
         groups = parse_groups(args.groups, scenario)
         seeds = [int(x) for x in args.seeds.split(",")]
@@ -302,6 +373,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         name: {"groups": [r.to_dict() for r in rows], "summary": {k: summarise(rows, k) for k in keys}}
         for name, rows in results.items()
     }
+    guards = _guard_summary(results)
+    for name, g in guards.items():
+        out[name]["guard"] = g
+    rows0 = next(iter(results.values()))
+    nums, labels = [r.group for r in rows0], [r.label for r in rows0]
     if args.out:
         od = Path(args.out)
         od.mkdir(parents=True, exist_ok=True)
@@ -310,39 +386,44 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             w.writeheader()
             for v in out.values():
                 w.writerows(v["groups"])
-        nums = [g + 1 for g in groups]
         bars_by_group({n: [100 * r.mean("recirculation_rate") for r in rows] for n, rows in results.items()}, nums,
                       "recirculation rate (%)", f"{scenario.name}: recirculation rate by group",
                       od / "recirculation_rate.png")
         bars_by_group({n: [r.mean("throughput") for r in rows] for n, rows in results.items()}, nums,
                       "packages sorted a day", f"{scenario.name}: throughput by group", od / "throughput.png")
     if args.json:
-        print(json.dumps({"scenario": scenario.name, "days": args.days, "seeds": seeds, "policies": out}, indent=2))
+        print(json.dumps({"scenario": scenario.name, "days": args.days, "seeds": seeds,
+                          "out_of_set": bool(args.out_of_set), "policies": out}, indent=2))
         return 0
-    print(f"scenario {scenario.name}: {args.days} day(s) x seeds {seeds} per group")
-    _print_evaluation(scenario, groups, results)
+    what = "out-of-set case" if args.out_of_set else "group"
+    print(f"scenario {scenario.name}: {args.days} day(s) x seeds {seeds} per {what}")
+    _print_evaluation(nums, labels, results)
+    for name, g in guards.items():
+        when = f", from step {int(median(g['guard_from_steps']))} in the median" if g["guard_from_steps"] else ""
+        errors = f"; the monitor failed on {g['monitor_errors']} day(s)" if g["monitor_errors"] else ""
+        print(f"guard of {name}: took over on {g['switched_days']} of {g['days']} test days{when}{errors}")
     if args.out:
         print(f"wrote {Path(args.out) / 'evaluation.csv'}, recirculation_rate.png, throughput.png")
     return 0
 
 
-def _print_evaluation(scenario: Scenario, groups: list[int], results: dict) -> None:
+def _print_evaluation(nums: list[int], labels: list[str], results: dict) -> None:
     """``evaluate``'s table: one row per group, one column per policy, then mean, std and worst group."""
     from chute_mapper.mapping.evaluation import summarise
 
     names = list(results)
-    w = 30
+    w = max([30] + [len(n) for n in names])  # a guarded model's name is long: show it whole
     head = f"{'group':>6s} {'label':>11s} " + " ".join(f"{n[:w]:>{w}s}" for n in names)
     print("recirculation rate (%), then (throughput, recirculation amount) in packages per day")
     print(head)
     print("-" * len(head))
-    for k, g in enumerate(groups):
+    for k, (num, label) in enumerate(zip(nums, labels)):
         cells = " ".join(
             f"{100 * r.mean('recirculation_rate'):>10.2f} "
             f"({r.mean('throughput'):>8.0f}, {r.mean('recirculation_amount'):>7.0f})"
             for r in (results[n][k] for n in names)
         )
-        print(f"{g + 1:>6d} {scenario.groups.labels[g]:>11s} {cells}")
+        print(f"{num:>6d} {label:>11s} {cells}")
     print("-" * len(head))
     for label, key in (("mean", "mean"), ("std", "std"), ("worst", "worst")):
         cells = " ".join(f"{100 * summarise(results[n])[key]:>{w}.2f}" for n in names)
@@ -483,6 +564,89 @@ def cmd_tune_reactive(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_shift_calibrate(args: argparse.Namespace) -> int:
+    from chute_mapper.learning.monitor_io import CALIBRATION_FILE, calibrate_model, model_groups
+    from chute_mapper.mapping.shift import InSetDays
+
+    path = resolve_model(args.model, args.scenario)
+    if args.groups_from_bags:
+        _attach_groups_from_bags(path, args.groups_from_bags, args.grouping)
+    groups = model_groups(path)
+    G, T, D = groups.shape
+    print(f"calibrating the shift monitor of {path} on {args.days} simulated in-set days of its {G} groups "
+          f"({T} steps x {D} destinations) ...", file=sys.stderr, flush=True)
+    cal = calibrate_model(path, args.alpha, args.days, InSetDays(day_noise=args.day_noise))
+    print(f"wrote {path / CALIBRATION_FILE}: threshold {cal.threshold:.3f} (standardised deviance) for a false-alarm "
+          f"rate of {cal.alpha:g} per in-set day, from {cal.days} simulated days in {cal.seconds:.0f} s")
+    return 0
+
+
+def _attach_groups_from_bags(path: Path, bags: str, grouping: str | None) -> None:
+    """The groups of a model trained from bags, learned again from those bags (as training grouped them)."""
+    from chute_mapper.learning.model_io import read_manifest
+    from chute_mapper.learning.monitor_io import GROUPS_FILE, attach_groups
+    from chute_mapper.learning.training.offline import load_recorded
+
+    data = load_recorded(bags, grouping)
+    trained = read_manifest(path).training.extra.get("from_bags") or {}
+    dates = [d.date.isoformat() for d in data.days]
+    if trained.get("dates") and sorted(trained["dates"]) != sorted(dates):
+        raise UsageError(f"--groups-from-bags {bags}: its {len(dates)} recorded days are not the "
+                         f"{len(trained['dates'])} days {path} was trained on ({trained.get('path')})")
+    attach_groups(path, data.scenario.groups)
+    print(f"wrote {path / GROUPS_FILE}: {len(data.scenario.groups)} groups from {len(dates)} recorded days")
+
+
+def cmd_shift(args: argparse.Namespace) -> int:
+    from chute_mapper.reports.shift_day import day_lines, plot_day, png_paths, trace_bag
+
+    if args.every <= 0:
+        raise UsageError(f"--every must be > 0 hours, got {args.every}")
+    trace = trace_bag(args.bag, args.model)
+    cal = trace.monitor.calibration
+    print(f"{args.bag}: {len(trace.days)} recorded day(s); shift monitor of {trace.model_name} ({trace.model}): "
+          f"{trace.monitor.groups.shape[0]} groups, threshold {cal.threshold:.2f}, false-alarm rate {cal.alpha:g} "
+          "per in-set day")
+    for day in trace.days:
+        print("\n".join(day_lines(trace, day, args.every)))
+    if args.png:
+        paths = png_paths(Path(args.png), len(trace.days))
+        Path(args.png).parent.mkdir(parents=True, exist_ok=True)
+        for day, png in zip(trace.days, paths):
+            plot_day(trace, day, png)
+        print(f"wrote {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+def _add_shift_parsers(sub) -> None:
+    c = sub.add_parser("shift-calibrate", help="calibrate a model's shift monitor for its own groups",
+                       description="Calibrate the shift monitor of a model on simulated in-set days of its training "
+                                   "groups, so that the chosen share of in-set days is flagged; writes "
+                                   "shift_calibration.json into the model directory.")
+    c.add_argument("--model", required=True, help="model directory, or 'default' for the scenario's shipped model")
+    c.add_argument("--scenario", default=DEFAULT_SCENARIO, help=SCENARIO_HELP)
+    c.add_argument("--alpha", type=float, default=0.01, help="false-alarm rate per in-set day (default 0.01)")
+    c.add_argument("--days", type=int, default=2000, help="simulated in-set days (default 2000; >= 10 / alpha)")
+    c.add_argument("--day-noise", type=float, default=0.0,
+                   help="log-normal noise per destination and day on the simulated days (0: exact mixtures of the "
+                        "groups); recorded days vary around their group, and a calibration with noise flags fewer "
+                        "of them, at the price of a later flag on real shifts")
+    c.add_argument("--groups-from-bags",
+                   help="a model trained from bags without its groups: learn them again from these bags first")
+    c.add_argument("--grouping", help="with --groups-from-bags: the grouping file training used")
+    c.set_defaults(func=cmd_shift_calibrate)
+    h = sub.add_parser("shift", help="a model's shift monitor over a bag's recorded days",
+                       description="Run a model's shift monitor over each complete recorded day of a bag: print the "
+                                   "top groups' weights and the statistic against its threshold through the day, and "
+                                   "when the day was flagged as outside the model's training set.")
+    h.add_argument("bag")
+    h.add_argument("--model", default="default", help="model directory, or 'default' (the recorded floor's shipped "
+                                                      "model)")
+    h.add_argument("--every", type=float, default=1.0, help="hours between printed rows (default 1)")
+    h.add_argument("--png", help="PNG to write (one day) or name pattern (OUT_dayK.png per day)")
+    h.set_defaults(func=cmd_shift)
+
+
 def _add_tune_parser(sub) -> None:
     u = sub.add_parser("tune-reactive", help="tune the reactive baseline's knobs on validation days",
                        description="Tune the reactive rule's knobs for the worst group on validation days.")
@@ -533,13 +697,14 @@ def _add_train_parser(sub) -> None:
                    help="episodes of Q_CB (Algorithm 1), for --algo cb and for the Q_CB that drmarl "
                         "--group-selection cb|cb_online trains first without --cb-model (default: the config's "
                         "cb.episodes)")
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--out", required=True, help="model directory to write")
+    t.add_argument("--seed", type=argument(int, at_least(0)), default=0)
+    t.add_argument("--out", required=True, type=argument(str, directory_path), help="model directory to write")
     t.add_argument("--groups", default=None, help="training groups for marl/group-marl: all, yearN, or 1,2,3")
     t.add_argument("--marl-model", help="cb: the MARL policy that explores (default: train one first)")
     t.add_argument("--cb-model", help="drmarl with cb: the Q_CB model (default: train MARL and Q_CB first)")
     t.add_argument("--config", help="YAML file of training settings (overrides the scenario's defaults)")
-    t.add_argument("--summary-days", type=int, default=2, help="test days per group for the manifest's evaluation")
+    t.add_argument("--summary-days", type=argument(int, at_least(0)), default=2,
+                   help="test days per group for the manifest's evaluation (0: none)")
     t.add_argument("--from-bags", help="train from recorded days: a bag, or a folder of bags (groups by SAA over them)")
     t.add_argument("--force", action="store_true", help="train again into an --out that holds a finished model")
     t.add_argument("--grouping",
@@ -558,11 +723,19 @@ def _add_evaluate_parser(sub) -> None:
     e.add_argument("--scenario", default=DEFAULT_SCENARIO, help=SCENARIO_HELP)
     e.add_argument("--groups", default="all", help="all, yearN, or 1,2,3")
     e.add_argument("--days", type=int, default=2)
-    e.add_argument("--seeds", default="0", help="comma list of test seeds")
+    e.add_argument("--seeds", default="0", type=int_list(at_least(0)), help="comma list of test seeds")
     e.add_argument("--solver", default="dp", choices=("dp", "ortools"))
-    e.add_argument("--out", help="directory for evaluation.csv and the PNG plots")
+    e.add_argument("--out", type=argument(str, directory_path), help="directory for evaluation.csv and the PNG plots")
     e.add_argument("--json", action="store_true")
     e.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    e.add_argument("--guard", default="off", choices=("off", "reactive", "tuned_reactive"),
+                   help="guard each --model with its shift monitor: once the monitor flags a day as outside the "
+                        "model's training set, this rule maps the rest of the day (the model directory needs its "
+                        "calibration: chute-mapper shift-calibrate). Default off, so that the numbers of earlier "
+                        "evaluations reproduce")
+    e.add_argument("--out-of-set", action="store_true",
+                   help="test on days outside the ambiguity set instead of the groups: the history's Year 5 and "
+                        "three designed shifts (volume surge, a destination grown 4-fold, waves 1 h earlier)")
     e.set_defaults(func=cmd_evaluate)
 
 
@@ -578,7 +751,7 @@ class _HelpFormatter(argparse.HelpFormatter):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="chute-mapper", description=SUMMARY, formatter_class=_HelpFormatter)
+    p = OneLineParser(prog="chute-mapper", description=SUMMARY, formatter_class=_HelpFormatter)
     sub = p.add_subparsers(dest="command", required=True, title="commands", metavar="COMMAND")
 
     s = sub.add_parser("simulate", help="run simulated days with a baseline, print the metrics",
@@ -587,7 +760,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--policy", default="reactive", choices=BASELINES)
     s.add_argument("--group", type=int, default=1, help="induction group, numbered from 1 as in the paper")
     s.add_argument("--days", type=int, default=1)
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=argument(int, at_least(0)), default=0)
     s.add_argument(
         "--forecast",
         default="group",
@@ -602,11 +775,13 @@ def build_parser() -> argparse.ArgumentParser:
     h = sub.add_parser("history", help="list the synthetic history's groups and their days",
                        description="The synthetic history's induction groups and their days.")
     h.add_argument("--scenario", default=DEFAULT_SCENARIO, help=SCENARIO_HELP)
-    h.add_argument("--pick", type=int, default=0, help="pick this many dates per group (spread over the week)")
+    h.add_argument("--pick", type=argument(int, at_least(0)), default=0,
+                   help="pick this many dates per group (spread over the week)")
     h.add_argument("--dates-only", action="store_true", help="print only the picked dates, comma-separated")
     h.set_defaults(func=cmd_history)
 
     _add_tune_parser(sub)
+    _add_shift_parsers(sub)
     _add_bag_parser(sub)
     return p
 

@@ -113,7 +113,7 @@ def test_top_help_is_a_plain_summary_and_one_line_per_command(monkeypatch):
     assert summary.startswith("Chute mapping for a robotic sortation floor") and len(summary.split()) > 20
     rows = [x for x in text.split("\ncommands:\n", 1)[1].splitlines() if x.strip()]
     assert rows[0].strip() == "COMMAND"
-    names = ["simulate", "train", "evaluate", "history", "tune-reactive", "bag"]
+    names = ["simulate", "train", "evaluate", "history", "tune-reactive", "shift-calibrate", "shift", "bag"]
     assert [r.split()[0] for r in rows[1:]] == names, rows  # no line of a help that wrapped
     assert all(len(r.split()) > 3 for r in rows[1:]), rows
 
@@ -127,7 +127,7 @@ def test_every_scenario_option_has_help_and_the_one_default():
             if "--scenario" in action.option_strings:
                 assert action.default == DEFAULT_SCENARIO and action.help == SCENARIO_HELP, name
                 seen.append(name)
-    assert seen == ["simulate", "train", "evaluate", "history", "tune-reactive"]
+    assert seen == ["simulate", "train", "evaluate", "history", "tune-reactive", "shift-calibrate"]
     assert parse_args([]).scenario == DEFAULT_SCENARIO
     launcher_help = subprocess.run(
         [sys.executable, str(ROOT / "launch_scripts" / "sim_and_mapper.py"), "--help"], capture_output=True, text=True,

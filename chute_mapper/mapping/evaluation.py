@@ -5,14 +5,16 @@ from __future__ import annotations
 
 from contextlib import contextmanager
 from contextvars import ContextVar
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Iterator, Sequence
 
 import numpy as np
 
 from chute_mapper.mapping.policy import Policy
 from chute_mapper.mapping.runner import run_day
+from sim_node.config import FloorConfig
 from sim_node.floor import DayMetrics, Floor
+from sim_node.induction import GroupSet, InductionDistribution
 
 METRICS = ("recirculation_rate", "throughput", "recirculation_amount", "missed_departure", "chutes_assigned",
            "total_reward")
@@ -25,6 +27,7 @@ class GroupResult:
     group: int  # 1-based
     label: str
     days: list[DayMetrics]
+    reports: list[dict] = field(default_factory=list)  # the policy's day_report() of each day (empty: none)
 
     def mean(self, key: str) -> float:
         return float(np.mean([getattr(d, key) for d in self.days]))
@@ -60,14 +63,32 @@ def evaluate(floor: Floor, policy: Policy, groups: Sequence[int], days: int, see
     total, done = len(groups) * len(seeds) * days, 0
     out = []
     for g in groups:
-        metrics = []
+        metrics, reports = [], []
         for s in seeds:
             for d in range(days):
                 metrics.append(run_day(floor, policy, g, s, d))
+                reports.append(policy.day_report())
                 done += 1
                 if report is not None:
                     report(done, total)
-        out.append(GroupResult(policy.name, g + 1, labels[g], metrics))
+        out.append(GroupResult(policy.name, g + 1, labels[g], metrics, reports if any(reports) else []))
+    return out
+
+
+def evaluate_distributions(cfg: FloorConfig, policy: Policy, distributions: Sequence[InductionDistribution],
+                           days: int, seeds: Sequence[int], on_day: DayReporter | None = None) -> list[GroupResult]:
+    """``evaluate`` on days drawn from distributions that are not the floor's groups (outside the ambiguity set:
+    they may differ in volume, so each gets a floor of its own); result k is distribution k (``group`` k + 1)."""
+    report = on_day or _reporter.get()
+    total = len(distributions) * len(seeds) * days
+    out = []
+    for k, dist in enumerate(distributions):
+        def counted(done: int, _n: int, k: int = k) -> None:
+            if report is not None:
+                report(k * len(seeds) * days + done, total)
+
+        r = evaluate(Floor(cfg, GroupSet([dist])), policy, [0], days, seeds, [dist.name], on_day=counted)[0]
+        out.append(GroupResult(r.policy, k + 1, dist.name, r.days, r.reports))
     return out
 
 

@@ -15,7 +15,9 @@ def run_day(floor: Floor, policy: Policy, group: int, seed: int, day: int = 0) -
     obs = floor.reset(day_seed(seed, day), group)
     policy.reset(policy_seed(seed, day), group=group)
     while not floor.done:
-        floor.step(policy.act(obs))
+        step = floor.step_index
+        outcome = floor.step(policy.act(obs))
+        policy.observe_induction(step, outcome.arrivals)
         obs = floor.observe()
     return floor.metrics()
 

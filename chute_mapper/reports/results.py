@@ -44,6 +44,19 @@ def _head(plan: Plan, only: str | None, minutes: float, log: BuildLog) -> list[s
     ]
 
 
+# sections that other commands write into the document (between these markers): kept when it is rebuilt
+KEPT_SECTIONS = (("<!-- shift:start -->", "<!-- shift:end -->"),)  # chute_mapper.reports.shift_report
+
+
+def keep_sections(path: Path, text: str) -> str:
+    """``text`` with the KEPT_SECTIONS of the document now at ``path`` appended, where ``text`` lacks them."""
+    old = path.read_text() if path.is_file() else ""
+    for start, end in KEPT_SECTIONS:
+        if start in old and end in old and start not in text:
+            text = text.rstrip("\n") + "\n\n" + old[old.index(start): old.index(end) + len(end)] + "\n"
+    return text
+
+
 def build(plan: Plan, runs: Path, out: Path, retrain: bool, only: str | None = None, engine: str = "serial",
           address: str | None = None, num_cpus: int | None = None) -> Path:
     """Train (or reuse) and evaluate what ``plan`` asks for, and write the document and its figures to ``out``.
@@ -68,7 +81,7 @@ def build(plan: Plan, runs: Path, out: Path, retrain: bool, only: str | None = N
     # a partial build never overwrites the full document
     name = "results" + ("" if plan.name == "full" else f"_{plan.name}") + (f"_{only}" if only else "") + ".md"
     path = out / name
-    path.write_text("\n".join(head + body) + "\n")
+    path.write_text(keep_sections(path, "\n".join(head + body) + "\n"))
     log(f"wrote {path}")
     return path
 
