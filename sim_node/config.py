@@ -33,31 +33,77 @@ def from_mapping(cls: type[T], data: Any, source: str) -> T:
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: expected a mapping for {cls.__name__}, got {type(data).__name__}")
     try:
-        return dacite.from_dict(cls, data, config=dacite.Config(strict=True, cast=[tuple]))
+        return dacite.from_dict(cls, data, config=dacite.Config(strict=True, cast=[tuple], type_hooks=_NOT_BOOL))
     except dacite.UnexpectedDataError as exc:
         raise ConfigError(f"{source}: unknown field(s) {sorted(exc.keys)} for {cls.__name__}") from None
     except dacite.MissingValueError as exc:
         raise ConfigError(f"{source}: missing field '{exc.field_path}' for {cls.__name__}") from None
     except dacite.WrongTypeError as exc:
-        raise ConfigError(
-            f"{source}: field '{exc.field_path}' should be {exc.field_type}, got {exc.value!r}"
-        ) from None
+        kind = getattr(exc.field_type, "__name__", exc.field_type)
+        raise ConfigError(f"{source}: field '{exc.field_path}' should be {kind}, got {exc.value!r}") from None
     except dacite.DaciteError as exc:
         raise ConfigError(f"{source}: {exc}") from None
     except ConfigError as exc:  # raised by a __post_init__ check
         raise ConfigError(f"{source}: {exc}") from None
 
 
+def _not_bool(kind: type) -> Any:
+    """A dacite type hook: YAML's ``true`` is a bool, and a bool is no number here (Python's bool is an int)."""
+    def hook(value: Any) -> Any:
+        if isinstance(value, bool):
+            raise dacite.WrongTypeError(field_type=kind, value=value)
+        return value
+
+    return hook
+
+
+_NOT_BOOL = {int: _not_bool(int), float: _not_bool(float)}
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.safe_load``'s loader, but a key given twice in one mapping is an error, not the last one winning."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[Any, int] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                line = key_node.start_mark.line + 1
+                if isinstance(key, (str, int, float, bool)) and key in seen:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"key '{key}' is given twice (first on line {seen[key]}); give each key once",
+                        key_node.start_mark)
+                if isinstance(key, (str, int, float, bool)):
+                    seen[key] = line
+        return super().construct_mapping(node, deep=deep)
+
+
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """One line for a YAML error: where (line, column) and what."""
+    mark = getattr(exc, "problem_mark", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    what = getattr(exc, "problem", None) or str(exc)
+    context = getattr(exc, "context", None)
+    return " ".join(f"{where}{what}{f' ({context})' if context else ''}".split())
+
+
+def parse_yaml(text: str, source: str) -> Any:
+    """YAML text strictly: a syntax error or a key given twice is a ConfigError naming ``source`` and the line."""
+    try:
+        return yaml.load(text, Loader=_UniqueKeyLoader)  # a SafeLoader
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{source}: not valid YAML at {_yaml_problem(exc)}") from None
+
+
 def load_yaml(path: str | Path) -> Any:
     path = Path(path)
     try:
         text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read ({getattr(exc, 'strerror', None) or exc})") from None
+    return parse_yaml(text, str(path))
 
 
 def _check(cond: bool, message: str) -> None:

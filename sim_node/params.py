@@ -10,6 +10,7 @@ The simulator's table is ``SIM_PARAMS``; the mapper's and the recorder's are in 
 from __future__ import annotations
 
 import datetime as dt
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -44,6 +45,19 @@ def at_least(low: float) -> Check:
 
 def positive(v) -> str | None:
     return None if v > 0 else "must be > 0"
+
+
+def directory_path(v) -> str | None:
+    """A directory to write into, new or existing ("" leaves the choice to the program): nothing on its way may be
+    a file, and the nearest existing folder must be writable."""
+    if v == "":
+        return None
+    for q in (Path(v), *Path(v).parents):
+        if q.exists():
+            if not q.is_dir():
+                return f"{q} exists and is not a directory" if q == Path(v) else f"{q} is a file, not a folder"
+            return None if os.access(q, os.W_OK | os.X_OK) else f"{q} is not writable"
+    return None
 
 
 def iso_date(v) -> str | None:

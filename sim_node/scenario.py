@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim_node.config import ScenarioConfig, load_scenario
+from sim_node.config import ConfigError, ScenarioConfig, load_scenario
 from sim_node.floor import Floor, FloorDynamics
 from sim_node.history import SyntheticHistory
 from sim_node.induction import GroupSet, InductionDistribution, normal_destination_probabilities
@@ -48,9 +48,10 @@ class Scenario:
         return self.history.group_set()
 
     def group_index(self, number: int) -> int:
-        """User-facing groups are numbered from 1 as in the paper; inside they are 0-based."""
+        """User-facing groups are numbered from 1 as in the paper; inside they are 0-based. ConfigError (a
+        ValueError) naming the group and the range when the scenario has no such group."""
         if not 1 <= number <= len(self.groups):
-            raise ValueError(
+            raise ConfigError(
                 f"group {number} does not exist in scenario '{self.name}' (groups are 1..{len(self.groups)})"
             )
         return number - 1

@@ -89,7 +89,9 @@ def test_every_parameter_has_a_description_and_a_default_its_check_accepts():
     (SIM_PARAMS, "start_date", "06/01/2025", "parameter start_date = '06/01/2025': must be an ISO date"),
     (SIM_PARAMS, "history_dates", ["2021-01-04", "monday"], "'monday' is not one"),
     (SIM_PARAMS, "wait_for_subscribers", ["rec order"], "'rec order' is not one"),
-    (RECORDER_PARAMS, "flush_period_s", -1.0, "parameter flush_period_s = -1.0: must be > 0"),
+    (RECORDER_PARAMS, "flush_period_s", -1.0, "parameter flush_period_s = -1.0: must be >= 0.1"),
+    (RECORDER_PARAMS, "flush_period_s", 0.0, "parameter flush_period_s = 0.0: must be >= 0.1"),  # would burn a core
+    (RECORDER_PARAMS, "output", "/etc/passwd", "parameter output = '/etc/passwd': /etc/passwd exists and is not a"),
     (RECORDER_PARAMS, "topics", ["floor/nope"], "'floor/nope' is not a topic of the contract"),
     (RECORDER_PARAMS, "topics", [], "must name at least one topic"),
 ])
@@ -220,3 +222,67 @@ def test_the_relay_shows_each_nodes_warnings_once_with_its_name_and_caps_them(tm
     lines = out.getvalue().splitlines()
     assert lines[1] == "[sim_node] [WARN] [1.2] [sim_node]: second"
     assert lines[2] == f"[sim_node] ... further warnings and errors are in {log}" and len(lines) == 3
+
+
+# ------------------------------------------------------------------------------------------ command lines (issue 13)
+def test_a_flag_follows_the_rule_of_the_parameter_it_feeds():
+    import argparse
+
+    from sim_node.arguments import argument, int_list
+    from sim_node.params import at_least, positive
+
+    seed = argument(int, at_least(0))
+    assert seed("3") == 3
+    for text, why in (("-1", "must be >= 0, got -1"), ("x", "'x' is not an integer")):
+        with pytest.raises(argparse.ArgumentTypeError, match=re.escape(why)):
+            seed(text)
+    period = argument(float, positive)
+    for text, why in (("0", "must be > 0, got 0"), ("nan", "must be a finite number"), ("inf", "finite")):
+        with pytest.raises(argparse.ArgumentTypeError, match=why):
+            period(text)
+    assert int_list(at_least(0))("0,1, 2") == "0,1, 2"
+    with pytest.raises(argparse.ArgumentTypeError, match="must be >= 0, got -1"):
+        int_list(at_least(0))("0,-1")
+
+
+def test_an_argparse_error_is_one_line(capsys):
+    from sim_node.arguments import OneLineParser, argument
+    from sim_node.params import at_least
+
+    p = OneLineParser(prog="tool")
+    p.add_argument("--days", type=argument(int, at_least(1)))
+    with pytest.raises(SystemExit) as exc:
+        p.parse_args(["--days", "0"])
+    assert exc.value.code == 2
+    assert capsys.readouterr().err == "tool: error: argument --days: must be >= 1, got 0 (see tool --help)\n"
+
+
+def test_a_directory_to_write_must_not_be_or_lie_under_a_file(tmp_path):
+    from sim_node.params import directory_path
+
+    (tmp_path / "f").write_text("x")
+    assert directory_path("") is None and directory_path(str(tmp_path / "new" / "deeper")) is None
+    assert directory_path(str(tmp_path)) is None  # an existing folder: its program decides (a bag: empty only)
+    assert directory_path(str(tmp_path / "f")) == f"{tmp_path / 'f'} exists and is not a directory"
+    assert directory_path(str(tmp_path / "f" / "sub")) == f"{tmp_path / 'f'} is a file, not a folder"
+
+
+def test_the_node_arguments_outside_ros_args_are_the_users():
+    from sim_node.node_runtime import split_args
+
+    argv = ["sim_node", "--help", "--ros-args", "-p", "seed:=1", "--params-file", "f.yaml", "--", "extra"]
+    assert split_args(argv) == (["--help", "extra"], ["-p", "seed:=1", "--params-file", "f.yaml"])
+    assert split_args(["sim_node", "--ros-args", "-p", "a:=1", "--ros-args", "-p", "b:=2"]) == (
+        [], ["-p", "a:=1", "-p", "b:=2"])
+
+
+@pytest.mark.parametrize("node", sorted(TABLES))
+def test_help_names_every_parameter_with_its_default_and_description(node):
+    from sim_node.node_runtime import help_text
+
+    text = help_text(node, TABLES[node], "``x``: what it does.\n\nMore.")
+    assert text.startswith(f"usage: {node} ") and "x: what it does." in text and "More." not in text
+    flat = " ".join(text.split())
+    for name, spec in TABLES[node].items():
+        assert f"{name} (" in flat and f"default {spec.default!r}" in flat
+        assert " ".join(spec.description.split()) in flat

@@ -7,8 +7,9 @@ from pathlib import Path
 
 from chute_mapper.mapping.allocation import SOLVERS
 from sim_node import topics as T
-from sim_node.params import Param, at_least, one_of, positive
+from sim_node.params import Param, at_least, directory_path, one_of
 
+MIN_FLUSH_PERIOD_S = 0.1  # flush_period_s:=0.0 flushed without pause: 75-80 % of a core (issue 13)
 SHIPPED_MODEL = "default"  # chute_mapper.learning.model_io.SHIPPED, without importing torch here
 
 
@@ -38,10 +39,11 @@ MAPPER_PARAMS: dict[str, Param] = {
 }
 
 RECORDER_PARAMS: dict[str, Param] = {
-    "output": Param("", "bag directory (empty: bags/recording_<time>)"),
+    "output": Param("", "bag directory, new or empty (empty: bags/recording_<time>)", check=directory_path),
     "topics": Param([T.relative(t) for t in T.RECORDED], "contract topics to record, relative to the node's "
                     "namespace (a leading / is read as the same contract topic; /clock is absolute)",
                     check=contract_topics),
-    "flush_period_s": Param(1.0, "seconds between flushes of the bag (what a killed recorder loses)",
-                            check=positive, constraints="> 0"),
+    "flush_period_s": Param(1.0, "seconds between flushes of the bag (what a killed recorder loses); at least "
+                            f"{MIN_FLUSH_PERIOD_S:g}, as flushing more often only burns a core",
+                            check=at_least(MIN_FLUSH_PERIOD_S), constraints=f">= {MIN_FLUSH_PERIOD_S:g}"),
 }
