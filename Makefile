@@ -8,8 +8,12 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-# DDS must never leave loopback (every process started from here inherits this).
+# DDS must never leave loopback (every process started from here inherits this): discovery on localhost, and
+# Fast DDS with the project's profile, which binds UDP to 127.0.0.1 only (chute_mapper/ros/dds.py, docs/reliability.md)
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
+export FASTRTPS_DEFAULT_PROFILES_FILE := $(CURDIR)/chute_mapper/config/fastdds_localhost.xml
+export FASTDDS_DEFAULT_PROFILES_FILE := $(CURDIR)/chute_mapper/config/fastdds_localhost.xml
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
 .PHONY: demo test test-fast lint bench venv report ablation models bags clean

@@ -16,7 +16,7 @@ setup(
     packages=find_packages(include=["chute_mapper", "chute_mapper.*", "sim_node", "sim_node.*"]),
     package_data={
         "sim_node": ["scenarios/*.yaml"],
-        "chute_mapper": ["models/*/*"],
+        "chute_mapper": ["models/*/*", "config/*.xml"],
         "chute_mapper.learning.training": ["defaults/*.yaml"],
         "chute_mapper.mapping": ["tuned/*.yaml"],
     },
@@ -24,6 +24,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/scenarios", glob("sim_node/scenarios/*.yaml")),
+        ("share/" + package_name + "/config", glob("chute_mapper/config/*.xml")),
     ],
     install_requires=["setuptools"],
     python_requires=">=3.11",

@@ -1,10 +1,12 @@
 """Start, watch and stop the project's ROS processes.
 
-Every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (DDS never leaves loopback), a
-``ROS_LOG_DIR`` inside the run's own folder, the Fast DDS profile next to this file, and the ROS domain
+Every process gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (DDS never leaves loopback), Fast DDS with the
+project's profile (``chute_mapper/config/fastdds_localhost.xml``: UDP bound to 127.0.0.1 only, shared memory;
+``chute_mapper.ros.dds.localhost_env``), a ``ROS_LOG_DIR`` inside the run's own folder, and the ROS domain
 it is given (``choose_domain``: ``--domain``, else ``ROS_DOMAIN_ID`` when set, else a random one in 1-101;
 tests set their own random one). Nodes print ``READY ...`` on stdout when they are set up; ``wait_ready``
-waits for that line. ``LogRelay`` shows the nodes' warnings and errors on the launcher's console.
+waits for that line; ``respawn`` starts a dead node again with the same arguments (or changed parameters).
+``LogRelay`` shows the nodes' warnings and errors on the launcher's console.
 """
 
 from __future__ import annotations
@@ -18,10 +20,11 @@ import threading
 import time
 from pathlib import Path
 
+from chute_mapper.ros.dds import ENV_KEYS, localhost_env
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 BIN = Path(sys.executable).parent
-PROFILE = HERE / "fastdds_profile.xml"
 
 
 DOMAIN_IDS = range(0, 233)  # Fast DDS: 233 and above fail ("port number is too high")
@@ -53,10 +56,9 @@ def choose_domain(given: int | None = None, environ: dict | None = None) -> int:
 
 def ros_env(domain_id: int, log_dir: Path, base: dict | None = None) -> dict[str, str]:
     env = dict(os.environ if base is None else base)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    localhost_env(env)  # discovery on localhost, Fast DDS bound to 127.0.0.1
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env["ROS_LOG_DIR"] = str(log_dir)
-    env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(PROFILE)
     env["PYTHONUNBUFFERED"] = "1"
     # a child inheriting the wheels' "already bootstrapped" flag without their library path cannot load rcl
     env.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
@@ -65,7 +67,7 @@ def ros_env(domain_id: int, log_dir: Path, base: dict | None = None) -> dict[str
     return env
 
 
-ROS_KEYS = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR", "FASTRTPS_DEFAULT_PROFILES_FILE")
+ROS_KEYS = ("ROS_DOMAIN_ID", "ROS_LOG_DIR", *ENV_KEYS)
 
 
 def adopt_ros_env(env: dict[str, str]) -> None:
@@ -73,35 +75,70 @@ def adopt_ros_env(env: dict[str, str]) -> None:
     os.environ.update({k: env[k] for k in ROS_KEYS})
 
 
+def node_argv(executable: str, params: dict | None, params_file: Path | None = None,
+              namespace: str | None = None) -> list[str]:
+    """A node executable with ``--ros-args``: ``namespace`` (``-r __ns:=/site1``: the node and its relative
+    topics move there), then the params file, then each parameter as ``-p``."""
+    argv = [str(BIN / executable), "--ros-args"]
+    if namespace is not None:
+        argv += ["-r", f"__ns:={namespace}"]
+    if params_file is not None:
+        argv += ["--params-file", str(params_file)]  # before -p: a -p given earlier would lose to the file
+    for k, v in (params or {}).items():
+        argv += ["-p", f"{k}:={_param(v)}"]
+    return argv
+
+
 class NodeProcess:
-    """One node process; its stdout and stderr go to ``<run_dir>/<name>.log``."""
+    """One node process; its stdout and stderr go to ``<run_dir>/<name>.log`` (a restart appends to it)."""
 
     def __init__(self, name: str, argv: list[str], env: dict[str, str], run_dir: Path):
         self.name = name
         self.argv = argv
+        self.env = env
         self.log_path = run_dir / f"{name}.log"
         self._log = open(self.log_path, "ab")
-        self.log_start = self._log.tell()  # where this run's output starts in the (appended) log
-        self.proc = subprocess.Popen(argv, env=env, stdout=self._log, stderr=subprocess.STDOUT, cwd=ROOT,
+        self.spec: tuple | None = None  # (executable, params, params_file, namespace) of a node started by node()
+        self.starts = 0
+        self._start()
+
+    def _start(self) -> None:
+        self.log_start = self.log_path.stat().st_size  # where this start's output begins in the (appended) log
+        self.proc = subprocess.Popen(self.argv, env=self.env, stdout=self._log, stderr=subprocess.STDOUT, cwd=ROOT,
                                      start_new_session=True)
+        self.starts += 1
 
     @staticmethod
     def node(name: str, executable: str, params: dict | None, env: dict[str, str], run_dir: Path,
              params_file: Path | None = None, namespace: str | None = None) -> "NodeProcess":
-        """A node executable with ``--ros-args``: ``namespace`` (``-r __ns:=/site1``: the node and its relative
-        topics move there), then the params file, then each parameter as ``-p``."""
-        argv = [str(BIN / executable), "--ros-args"]
-        if namespace is not None:
-            argv += ["-r", f"__ns:={namespace}"]
-        if params_file is not None:
-            argv += ["--params-file", str(params_file)]  # before -p: a -p given earlier would lose to the file
-        for k, v in (params or {}).items():
-            argv += ["-p", f"{k}:={_param(v)}"]
-        return NodeProcess(name, argv, env, run_dir)
+        """A node executable with ``--ros-args`` (``node_argv``)."""
+        proc = NodeProcess(name, node_argv(executable, params, params_file, namespace), env, run_dir)
+        proc.spec = (executable, dict(params or {}), params_file, namespace)
+        return proc
+
+    def respawn(self, **params) -> None:
+        """Start the exited process again with the same arguments; a node started by ``node`` may take changed
+        parameters (``respawn(output="bag_1")``). Its output goes on in the same log."""
+        if self.proc.poll() is None:
+            raise RuntimeError(f"{self.name} is still running (pid {self.proc.pid}): it cannot be started again")
+        if params:
+            if self.spec is None:
+                raise ValueError(f"{self.name} was not started as a node: its parameters cannot be changed")
+            executable, old, params_file, namespace = self.spec
+            self.spec = (executable, {**old, **params}, params_file, namespace)
+            self.argv = node_argv(*self.spec)
+        self._start()
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
 
     def output(self) -> str:
+        """What the current start of the process has written (an earlier start's output is before it)."""
         try:
-            return self.log_path.read_text(errors="replace")
+            with open(self.log_path, "rb") as f:
+                f.seek(self.log_start)
+                return f.read().decode(errors="replace")
         except OSError:
             return ""
 

@@ -10,7 +10,6 @@ both days' metrics are printed side by side: a counterfactual):
 
 from __future__ import annotations
 
-import argparse
 import json
 import signal
 import sys
@@ -25,7 +24,10 @@ from launch_scripts.processes import NodeProcess, adopt_ros_env, choose_domain, 
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from sim_node.arguments import OneLineParser, argument
+    from sim_node.params import directory_path, positive
+
+    p = OneLineParser(description=__doc__.splitlines()[0])
     p.add_argument("bag")
     mode = p.add_mutually_exclusive_group(required=True)
     mode.add_argument("--open-loop", action="store_true")
@@ -34,8 +36,9 @@ def parse_args(argv=None):
     p.add_argument("--solver", default="dp", choices=("dp", "ortools"))
     p.add_argument("--policy", default="default",
                    help="closed loop: a model directory, default, reactive, static or random")
-    p.add_argument("--timeout", type=float, default=5.0, help="open loop: seconds to wait for each answer")
-    p.add_argument("--run-dir", default=None)
+    p.add_argument("--timeout", type=argument(float, positive), default=5.0,
+                   help="open loop: seconds to wait for each answer")
+    p.add_argument("--run-dir", default=None, type=argument(str, directory_path))
     p.add_argument("--domain", type=int, default=None,
                    help="ROS domain id (default: ROS_DOMAIN_ID when it is set, else random in 1-101)")
     p.add_argument("--json", action="store_true")

@@ -9,6 +9,11 @@ non-zero when any process failed. Logs and the bag are in the run directory (``-
 warnings and errors are also shown on stderr, after the node's name (``[sim_node] [WARN] ...``). The sim waits
 for the recorder (its ``wait_for_subscribers``) before a day starts. The ROS domain is ``--domain``, else
 ``ROS_DOMAIN_ID`` when it is set, else a random one in 1-101.
+
+A mapper or recorder that dies is started again (``--respawn-retries`` times at most, ``--respawn-delay`` seconds
+after its death: ``launch_scripts/supervision.py``), while the day goes on on the sim's fallback; a restarted
+recorder writes a new bag segment (``<bag>_1``, ...) and the torn one is repaired by ``chute-mapper bag recover``.
+The restarts are counted in the summary (and the JSON). Only the sim's death ends the run, with status 1.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from launch_scripts.processes import ROOT, LogRelay, NodeProcess, adopt_ros_env, choose_domain, ros_env  # noqa: E402
+from launch_scripts.supervision import Supervisor, segment_path  # noqa: E402
 
 
 class Interrupted(Exception):
@@ -33,31 +39,43 @@ class Interrupted(Exception):
 
 
 def parse_args(argv=None) -> argparse.Namespace:
+    from sim_node.arguments import OneLineParser, argument
     from sim_node.config import DEFAULT_SCENARIO, SCENARIO_HELP
+    from sim_node.params import at_least, directory_path, positive
 
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = OneLineParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", default=DEFAULT_SCENARIO, help=SCENARIO_HELP)
-    p.add_argument("--group", type=int, default=1, help="induction group, numbered from 1")
-    p.add_argument("--days", type=int, default=1)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--group", type=argument(int, at_least(1)), default=1, help="induction group, numbered from 1")
+    p.add_argument("--days", type=argument(int, at_least(0)), default=1,
+                   help="days to run (default 1); 0 with --source history: one per --history-dates date")
+    p.add_argument("--seed", type=argument(int, at_least(0)), default=0)
     p.add_argument("--model", default="default", help="model directory, or 'default' for the shipped one")
     p.add_argument("--solver", default="dp", choices=("dp", "ortools"))
     p.add_argument("--mode", default="lockstep", choices=("lockstep", "realtime"))
-    p.add_argument("--step-period", type=float, default=1.0, help="realtime: seconds of wall time per step")
-    p.add_argument("--assignment-timeout", type=float, default=2.0,
+    p.add_argument("--step-period", type=argument(float, positive), default=1.0,
+                   help="realtime: seconds of wall time per step")
+    p.add_argument("--assignment-timeout", type=argument(float, positive), default=2.0,
                    help="lockstep: seconds the sim waits for an answer")
     p.add_argument("--source", default="group", choices=("group", "history"))
     p.add_argument("--history-dates", default="", help="source history: comma list of ISO dates of history days")
-    p.add_argument("--run-dir", default=None,
+    p.add_argument("--run-dir", default=None, type=argument(str, directory_path),
                    help="folder for logs and the bag (default runs/sim_and_mapper_<time>)")
-    p.add_argument("--bag", default=None, help="bag directory (default <run-dir>/bag)")
+    p.add_argument("--bag", default=None, type=argument(str, directory_path),
+                   help="bag directory, new or empty (default <run-dir>/bag)")
     p.add_argument("--no-record", action="store_true")
     p.add_argument("--no-mapper", action="store_true", help="run the sim alone: every step uses its fallback")
     p.add_argument("--domain", type=int, default=None,
                    help="ROS domain id (default: ROS_DOMAIN_ID when it is set, else random in 1-101)")
     p.add_argument("--json", action="store_true", help="print the days' metrics as JSON")
-    p.add_argument("--ready-timeout", type=float, default=90.0)
-    return p.parse_args(argv)
+    p.add_argument("--ready-timeout", type=argument(float, positive), default=90.0)
+    p.add_argument("--respawn-retries", type=argument(int, at_least(0)), default=3,
+                   help="restarts of a dead mapper or recorder, each, in a run (default 3; 0: none)")
+    p.add_argument("--respawn-delay", type=argument(float, at_least(0)), default=1.0,
+                   help="seconds between a mapper's or recorder's death and its restart (default 1)")
+    args = p.parse_args(argv)
+    if args.days == 0 and args.source != "history":
+        p.error("argument --days: must be >= 1 (0 runs one day per --history-dates date, with --source history)")
+    return args
 
 
 @dataclass(frozen=True)
@@ -95,6 +113,10 @@ class Launcher:
         self.metrics_msgs: list = []
         self.mapper_info: list = []
         self.say_to = sys.stderr if args.json else sys.stdout  # with --json, stdout holds only the JSON
+        respawnable = (() if args.no_mapper else ("mapper_node",)) + (() if args.no_record else ("recorder",))
+        self.supervisor = Supervisor(args.respawn_retries, args.respawn_delay, respawnable)
+        self.segments: list[Path] = [] if args.no_record else [plan.bag]  # the recorder's bags, one per start
+        self.restarted_at: dict[str, float] = {}  # restarted, not yet ready again: name -> when
 
     def request_stop(self, *_) -> None:
         self.stop_requested = True
@@ -124,13 +146,42 @@ class Launcher:
         while not cond():
             if self.stop_requested:
                 raise Interrupted()
-            for p in self.procs:
-                if p.returncode is not None:
-                    raise RuntimeError(
-                        f"{p.name} exited with status {p.returncode} while waiting for {what}:\n{p.tail()}")
+            self.supervise(what)
             if time.monotonic() > deadline:
                 raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
             rclpy.spin_once(self.node, timeout_sec=0.05)
+
+    def warn(self, message: str) -> None:
+        print(f"sim_and_mapper: {message}", file=sys.stderr, flush=True)
+
+    def supervise(self, what: str) -> None:
+        """Restart a dead mapper or recorder once its restart is due; a dead sim ends the run (RuntimeError)."""
+        now = time.monotonic()
+        for p in self.procs:
+            code = p.returncode
+            if code is not None and not self.supervisor.handled(p.name):
+                verdict = self.supervisor.died(p.name, code, now, during=f"waiting for {what}")
+                if verdict.action == "end_run":
+                    raise RuntimeError(f"{verdict.message}:\n{p.tail()}")
+                self.warn(f"{verdict.message}; the sim applies its fallback meanwhile"
+                          if verdict.action == "respawn" else verdict.message)
+            elif p.name in self.restarted_at and "READY" in p.output():
+                self.warn(f"{p.name} is ready again, {now - self.restarted_at.pop(p.name):.1f} s after its restart")
+        for name in self.supervisor.due_now(now):
+            self.respawn(next(p for p in self.procs if p.name == name))
+
+    def respawn(self, p: NodeProcess) -> None:
+        n = self.supervisor.respawned(p.name)
+        if p.name == "recorder":
+            torn, segment = self.segments[-1], segment_path(self.plan.bag, n)
+            self.segments.append(segment)
+            p.respawn(output=str(segment))
+            self.warn(f"recorder restarted (pid {p.pid}), recording to {segment}; {torn} was left open: "
+                      f"chute-mapper bag recover {torn} repairs it")
+        else:
+            p.respawn()
+            self.warn(f"{p.name} restarted (pid {p.pid})")
+        self.restarted_at[p.name] = time.monotonic()
 
     def connect(self):
         """Subscribe to the days' metrics and the mapper's info; wait for every node; return the start_day client."""
@@ -152,7 +203,9 @@ class Launcher:
         if not a.no_record:
             self.spin_until(lambda: node.count_subscribers(T.ASSIGNMENT) >= 2, a.ready_timeout,
                             "the recorder to subscribe to the assignments")
-        print(f"ready: domain {self.plan.domain}, run directory {self.plan.run_dir}", file=self.say_to, flush=True)
+        pids = ", ".join(f"{p.name} {p.pid}" for p in self.procs)
+        print(f"ready: domain {self.plan.domain}, run directory {self.plan.run_dir} (pids: {pids})", file=self.say_to,
+              flush=True)
         return client
 
     def run_days(self, client, days: list[dict]) -> None:
@@ -168,7 +221,9 @@ class Launcher:
             print(
                 f"day {m['day']} ({m['date']}, group {m['group']}): "
                 f"recirculation {100 * m['recirculation_rate']:.2f}%, "
-                f"throughput {m['throughput']}, fallback steps {m['fallback_steps']}", file=self.say_to, flush=True,
+                f"throughput {m['throughput']}, fallback steps {m['fallback_steps']}"
+                + (f" (aborted after {m.get('steps_run')} steps)" if m.get("aborted") else ""),
+                file=self.say_to, flush=True,
             )
 
     def run_day(self, client, d: int, timeout: float) -> dict:
@@ -189,31 +244,47 @@ class Launcher:
 
         self.node.destroy_node()
         rclpy.try_shutdown()
-        failed = []
+        failed = self.supervisor.failures()
         # the recorder stops last, so it hears everything the others sent
         for p in sorted(self.procs, key=lambda p: p.name == "recorder"):
+            handled = p.returncode is not None and self.supervisor.handled(p.name)  # given up, or restart due
             code = p.stop()
-            if code not in (0, None):
+            if code not in (0, None) and not handled:
                 failed.append(f"{p.name} exited with status {code} (log: {p.log_path})")
         return failed
 
+    def summary(self) -> dict:
+        """The supervision part of the run's results: restarts per node, the recorder's bag segments, give-ups."""
+        return {"restarts": dict(self.supervisor.restarts), "bag_segments": [str(b) for b in self.segments],
+                "gave_up": dict(self.supervisor.given_up)}
 
-def print_results(args: argparse.Namespace, plan: Plan, days: list[dict], failed: list[str]) -> None:
+
+def print_results(args: argparse.Namespace, plan: Plan, days: list[dict], failed: list[str],
+                  supervision: dict) -> None:
     from chute_mapper.mapping.evaluation import format_table
 
+    if args.json:
+        bag = None if args.no_record else str(plan.bag)
+        print(json.dumps({"days": days, "bag": bag, "run_dir": str(plan.run_dir), **supervision, "failed": failed},
+                         indent=2))
+        print_failures(failed)
+        return
     if days:
-        if args.json:
-            bag = None if args.no_record else str(plan.bag)
-            print(json.dumps({"days": days, "bag": bag, "run_dir": str(plan.run_dir)}, indent=2))
-        else:
-            keys = ("recirculation_rate", "throughput", "recirculation_amount", "missed_departure", "chutes_assigned",
-                    "fallback_steps")
-            rows = [(f"{m['day']} ({m['date']})", m) for m in days]
-            rows.append(("mean", {k: sum(m[k] for m in days) / len(days) for k in keys}))
-            print(f"\nscenario {args.scenario}, model {args.model}, {args.mode}, seed {args.seed}")
-            print(format_table(rows, first="day"))
-    if not args.no_record and plan.bag.exists() and not args.json:
-        print(f"bag: {plan.bag}")
+        keys = ("recirculation_rate", "throughput", "recirculation_amount", "missed_departure", "chutes_assigned",
+                "fallback_steps")
+        rows = [(f"{m['day']} ({m['date']})", m) for m in days]
+        rows.append(("mean", {k: sum(m[k] for m in days) / len(days) for k in keys}))
+        print(f"\nscenario {args.scenario}, model {args.model}, {args.mode}, seed {args.seed}")
+        print(format_table(rows, first="day"))
+    if supervision["restarts"]:
+        print("restarts: " + ", ".join(f"{name} {n}" for name, n in supervision["restarts"].items()))
+    segments = [b for b in supervision["bag_segments"] if Path(b).exists()]
+    if segments:
+        print(f"bag: {segments[0]}" + (f" (segments: {', '.join(segments)})" if len(segments) > 1 else ""))
+    print_failures(failed)
+
+
+def print_failures(failed: list[str]) -> None:
     for f in failed:
         print(f"failed: {f}", file=sys.stderr)
 
@@ -248,7 +319,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         failed += launcher.shutdown()
         relay.stop()
-    print_results(args, plan, days, failed)
+    print_results(args, plan, days, failed, launcher.summary())
     return 130 if "interrupted" in failed else (1 if failed else 0)
 
 

@@ -34,11 +34,13 @@ from sim_node.node_runtime import StopFlag, node_process, parameters, publisher,
 from sim_node.params import SIM_PARAMS
 from sim_node.readiness import missing_subscribers
 from sim_node.scenario import Scenario
-from sim_node.session import DaySession, DaySource
+from sim_node.session import DaySession, DaySource, day_end_ns
 
-INFO_PARAMS = ("mode", "seed", "group", "source", "fallback", "assignment_timeout_s", "step_period_s")
+INFO_PARAMS = ("mode", "seed", "group", "source", "fallback", "assignment_timeout_s", "step_period_s", "start_date",
+               "history_dates")  # the dates: what a day's step is in simulated time (topics.day_date)
 PUBLISHED = (T.CLOCK, T.FLOOR_INFO, T.FLOOR_STATE, T.FLOOR_INDUCTION, T.FLOOR_OUTCOME, T.DAY_METRICS)
 NODE_NAME = "sim_node"  # the executable's name, so a params file keyed sim_node: applies
+ACK_LINGER_S = 2.0  # before exiting, at most this long for every subscriber to acknowledge what the sim published
 
 
 class SimNode(Node):
@@ -176,10 +178,11 @@ class SimNode(Node):
                 self._spin_until(next_tick, lambda: False)
             self._publish_step(info, session.close_step(obs), wait_s)
             obs = floor.observe()
-        end_ns = T.step_time_ns(info.date, self.cfg.n_steps, self.cfg.step_minutes)
-        self.pub[T.CLOCK].publish(T.clock_msg(end_ns))
-        if floor.done:
-            self._publish_metrics(info, end_ns, time.perf_counter() - day_t0)
+        end_clock_ns, stamp_ns = day_end_ns(info.date, session.steps_run, self.cfg)  # a stopped day: no end clock
+        if end_clock_ns is not None:
+            self.pub[T.CLOCK].publish(T.clock_msg(end_clock_ns))
+        if stamp_ns is not None:
+            self._publish_metrics(info, stamp_ns, time.perf_counter() - day_t0)
         self.running = False
 
     def _publish_step(self, info, applied, wait_s: float) -> None:
@@ -206,8 +209,10 @@ class SimNode(Node):
             **self.session.summary(), "day_wall_s": round(wall_s, 4),
         }
         self.pub[T.DAY_METRICS].publish(T.day_metrics_msg(m, extra, end_ns, self.scenario.name))
+        ended = (f"aborted after {self.session.steps_run} of {self.cfg.n_steps} steps" if self.session.aborted
+                 else "done")
         self.get_logger().info(
-            f"day {info.day} done: recirculation {100 * m.recirculation_rate:.2f}%, throughput {m.throughput}, "
+            f"day {info.day} {ended}: recirculation {100 * m.recirculation_rate:.2f}%, throughput {m.throughput}, "
             f"fallback steps {m.fallback_steps}, round trip p50 {extra['round_trip_p50_ms']:.2f} ms"
         )
 
@@ -226,13 +231,14 @@ def main(args=None) -> int:
                     node.queued -= 1
                     node.run_day()
                     if node.queued == 0 and auto > 0 and node.p["exit_when_done"]:
-                        node.wait_for_acks(2.0)
                         break
                 else:
                     rclpy.spin_once(node, timeout_sec=0.1)
+            if node.day >= 0:  # nothing published before a clean exit is lost: a day's end, an aborted day's metrics
+                node.wait_for_acks(ACK_LINGER_S)
             return 0
 
-    return run_main(NODE_NAME, body)
+    return run_main(NODE_NAME, body, SIM_PARAMS, __doc__, args)
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
-"""What every node process does around its node: rclpy without its signal handlers, a stop flag set by
-SIGINT/SIGTERM, construction errors as one line with exit status 2, and a clean shutdown.
+"""What every node process does around its node: ``--help`` (its parameters, then exit), rclpy without its signal
+handlers, a stop flag set by SIGINT/SIGTERM, bad arguments, params files and construction errors as one line with
+exit status 2, and a clean shutdown.
 
 Measured on these machines (../shared/notes/ros2-on-pypi.md): rclpy's own handlers raced a spinning
 timer in 1 of 15 interrupts; a flag polled by a spin_once loop was clean in 20 of 20.
@@ -7,19 +8,26 @@ timer in 1 of 15 interrupts; a flag polled by a spin_once loop was clean in 20 o
 
 from __future__ import annotations
 
+import os
+import re
 import signal
 import sys
+import tempfile
+import textwrap
 from contextlib import contextmanager
-from typing import Any, Callable, Iterator, TypeVar
+from typing import Any, Callable, Iterator, Sequence, TypeVar
 
 import rclpy
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from sim_node import topics as T
+from sim_node.config import ConfigError, load_yaml
 from sim_node.params import Param, ParameterError, rejection
 
 N = TypeVar("N", bound=Node)
+RCLError = rclpy_implementation.RCLError
 
 
 class StopFlag:
@@ -41,7 +49,12 @@ class StartupError(Exception):
 def node_process(name: str, factory: Callable[[], N], args=None, errors: tuple = ()) -> Iterator[tuple[N, StopFlag]]:
     """``with node_process("sim_node", SimNode) as (node, stop): while not stop: ...``"""
     stop = StopFlag()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        with _stderr_held():  # rcl logs its own line before raising: the reason is in the exception
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as exc:
+        reason = re.sub(r", at \S+:\d+", "", str(exc)).removeprefix("failed to initialize rcl: ")
+        raise StartupError(f"{name}: error: {' '.join(reason.split())}") from None
     signal.signal(signal.SIGINT, stop.set)
     signal.signal(signal.SIGTERM, stop.set)
     node = None
@@ -117,8 +130,88 @@ def subscription(node: Node, topic: str, callback, depth: int | None = None, raw
     return node.create_subscription(T.message_class(T.TYPES[topic]), name, callback, T.qos(topic, depth), raw=raw)
 
 
-def run_main(name: str, body: Callable[[], int]) -> int:
+@contextmanager
+def _stderr_held() -> Iterator[None]:
+    """File descriptor 2 into a temporary file meanwhile; written out after all unless the block raised RCLError
+    (whose message says what rcl logged)."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        keep = True
+        try:
+            yield
+        except RCLError:
+            keep = False
+            raise
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            held.seek(0)
+            text = held.read()
+            if keep and text:
+                os.write(2, text)
+
+
+def split_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """(the arguments outside ``--ros-args`` sections, the ROS arguments) of a command line, its argv[0] left out."""
+    user: list[str] = []
+    ros: list[str] = []
+    inside = False
+    for a in argv[1:]:
+        if a == "--ros-args":
+            inside = True
+        elif inside and a == "--":
+            inside = False
+        else:
+            (ros if inside else user).append(a)
+    return user, ros
+
+
+def check_params_files(name: str, ros_args: Sequence[str]) -> None:
+    """Every ``--params-file`` readable, valid YAML (each key once) and a mapping, or StartupError naming the file,
+    the line and the problem (rcl's own message names neither the line nor the key)."""
+    files = [ros_args[i + 1] for i, a in enumerate(ros_args[:-1]) if a == "--params-file"]
+    for f in files:
+        try:
+            data = load_yaml(f)
+        except ConfigError as exc:
+            raise StartupError(f"{name}: error: --params-file {exc}") from None
+        if not isinstance(data, dict):
+            raise StartupError(f"{name}: error: --params-file {f}: expected a mapping of node names (or /**) to "
+                               f"{{ros__parameters: ...}}, got {type(data).__name__}")
+
+
+def help_text(name: str, specs: dict[str, Param], doc: str) -> str:
+    """``NODE --help``: what the node does (its module's first paragraph) and each parameter with its type,
+    default, whether only its start-up value counts, and its description."""
+    kinds = {bool: "bool", int: "integer", float: "double", str: "string", list: "string array"}
+    summary = " ".join((doc or "").strip().split("\n\n")[0].replace("``", "").split())
+    out = [f"usage: {name} [--help] [--ros-args [--params-file FILE] [-p NAME:=VALUE] ...]", ""]
+    out += textwrap.wrap(summary, 110) + ["", f"parameters (-p NAME:=VALUE, or in a params file under {name}: "
+                                              "ros__parameters:):"]
+    for k, spec in specs.items():
+        when = "read-only: only the start-up value counts" if spec.read_only else "can be set while running"
+        out.append(f"  {k} ({kinds.get(type(spec.default), type(spec.default).__name__)}, default "
+                   f"{spec.default!r}; {when})")
+        out += textwrap.wrap(spec.description, 110, initial_indent="      ", subsequent_indent="      ")
+    return "\n".join(out)
+
+
+def run_main(name: str, body: Callable[[], int], specs: dict[str, Param] | None = None, doc: str = "",
+             args: Sequence[str] | None = None) -> int:
+    """Run a node process's ``body``: ``--help`` prints ``help_text`` and exits 0 without starting anything; an
+    argument outside ``--ros-args``, a bad params file or a StartupError is one line on stderr, status 2."""
+    argv = list(sys.argv if args is None else args)
+    user, ros = split_args(argv)
+    if specs is not None and {"-h", "--help"} & set(user):
+        print(help_text(name, specs, doc), flush=True)
+        return 0
     try:
+        if user:
+            raise StartupError(f"{name}: error: unrecognized argument(s) {' '.join(user)}: parameters are given as "
+                               f"--ros-args -p NAME:=VALUE ({name} --help lists them)")
+        check_params_files(name, ros)
         return body()
     except StartupError as exc:
         print(str(exc), file=sys.stderr, flush=True)

@@ -15,6 +15,9 @@ otherwise the fallback is applied: the reactive rule (``fallback: reactive``) or
 and the step is counted once, under its cause (``CAUSES``): missing (no well-formed answer to it, also when
 only malformed or stale ones came) or infeasible (over the budget, outside the action range). So
 ``fallback_steps`` is the sum of the per-cause counts.
+
+A day stopped before its last step (SIGINT/SIGTERM) is *aborted*: the step in flight is closed as usual, no
+end-of-day clock is published, and its metrics say ``aborted`` and ``steps_run`` (``day_end_ns``).
 """
 
 from __future__ import annotations
@@ -24,11 +27,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_node.config import ConfigError
+from sim_node.config import ConfigError, FloorConfig
 from sim_node.fallback import reactive_action
 from sim_node.floor import Floor, FloorObservation, InfeasibleActionError, StepOutcome
 from sim_node.scenario import Scenario
 from sim_node.seeds import day_seed
+from sim_node.topics import step_time_ns
 
 FALLBACKS = ("reactive", "none")
 SOURCES = ("group", "history")
@@ -109,6 +113,7 @@ class DaySession:
     counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(COUNTS, 0))
     round_trips_ms: list[float] = field(default_factory=list)
     fallback_steps: int = 0
+    steps_run: int = 0  # steps closed (applied) this day
 
     def __post_init__(self):
         if self.fallback not in FALLBACKS:
@@ -122,7 +127,7 @@ class DaySession:
     def begin_day(self, day: int) -> None:
         self.day = day
         self.counts = dict.fromkeys(COUNTS, 0)
-        self.round_trips_ms, self.fallback_steps = [], 0
+        self.round_trips_ms, self.fallback_steps, self.steps_run = [], 0, 0
         self._answered, self.awaiting, self._answer = set(), None, None
 
     def open_step(self, step: int, now: float) -> None:
@@ -154,6 +159,7 @@ class DaySession:
     def close_step(self, obs: FloorObservation) -> AppliedStep:
         """Apply the accepted answer, or the fallback (and say why); ``obs`` is the state that was sent."""
         answer, self.awaiting, self._answer = self._answer, None, None
+        self.steps_run += 1
         cause, reason = None, ""
         if answer is None:
             cause = "missing_assignments"
@@ -172,11 +178,31 @@ class DaySession:
             return reactive_action(obs, self.floor.cfg)
         return np.zeros(self.floor.cfg.n_destinations, dtype=np.int64)
 
+    @property
+    def aborted(self) -> bool:
+        """The day stopped before its last step."""
+        return self.steps_run < self.floor.cfg.n_steps
+
     def summary(self) -> dict:
-        """The arbitration counts and round-trip percentiles that go into the day's metrics."""
+        """The arbitration counts, round-trip percentiles and steps run that go into the day's metrics."""
         rt = np.asarray(self.round_trips_ms) if self.round_trips_ms else np.asarray([np.nan])
         return {
+            "aborted": self.aborted, "steps_run": self.steps_run,
             **self.counts,
             "round_trip_p50_ms": round(float(np.nanpercentile(rt, 50)), 4),
             "round_trip_p99_ms": round(float(np.nanpercentile(rt, 99)), 4),
         }
+
+
+def day_end_ns(date: dt.date, steps_run: int, cfg: FloorConfig) -> tuple[int | None, int | None]:
+    """How a day ends in simulated time: (the end-of-day ``/clock`` to publish, the day metrics' stamp).
+
+    A complete day ends at step ``n_steps``: the clock shows it and the metrics carry it. A stopped (aborted) day
+    publishes no end-of-day clock: its recording ends at the last step that ran, whose time stamps its metrics. A
+    day stopped before any step ran publishes neither (None, None)."""
+    if steps_run >= cfg.n_steps:
+        end = step_time_ns(date, cfg.n_steps, cfg.step_minutes)
+        return end, end
+    if steps_run <= 0:
+        return None, None
+    return None, step_time_ns(date, steps_run - 1, cfg.step_minutes)

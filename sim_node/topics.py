@@ -154,6 +154,18 @@ def step_time_ns(date: dt.date, step: int, step_minutes: float) -> int:
     return day_start_ns(date) + int(round(step * step_minutes * 60 * 1e9))
 
 
+def day_date(sim: Mapping[str, Any], day: int) -> dt.date | None:
+    """The date of day ``day`` of a run, from the ``sim`` settings in ``floor/info``: ``start_date`` plus the day
+    (source group), or the day's entry of ``history_dates`` (source history); None when the info does not say."""
+    try:
+        if sim.get("source", "group") == "history":
+            dates = [d for d in sim.get("history_dates") or () if d]
+            return dt.date.fromisoformat(dates[day]) if 0 <= day < len(dates) else None
+        return dt.date.fromisoformat(sim["start_date"]) + dt.timedelta(days=day) if day >= 0 else None
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return None
+
+
 def clock_msg(t_ns: int):
     from rosgraph_msgs.msg import Clock
 
@@ -353,11 +365,19 @@ METRIC_TYPES = {
         "malformed_assignments",
         "infeasible_assignments",
         "missing_assignments",
+        "steps_run",
     )
 }
 METRIC_TYPES.update(
     {f: float for f in ("recirculation_rate", "total_reward", "round_trip_p50_ms", "round_trip_p99_ms", "day_wall_s")}
 )
+
+
+def _flag(text: str) -> bool:
+    return text.strip().lower() in ("true", "1")
+
+
+METRIC_TYPES["aborted"] = _flag  # the day was stopped before its last step (older bags lack the key)
 
 
 def parse_day_metrics(msg) -> dict[str, Any]:

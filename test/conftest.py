@@ -11,10 +11,12 @@ sys.path.insert(0, str(ROOT))
 
 # DDS stays on loopback, and every test run gets its own domain so concurrent runs never cross.
 DOMAIN = int(os.environ.get("CHUTE_MAPPER_TEST_DOMAIN") or random.SystemRandom().randint(1, 101))
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+# localhost_env: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, Fast DDS with the project's profile (UDP on 127.0.0.1 only)
+from chute_mapper.ros.dds import localhost_env  # noqa: E402
+
+localhost_env(os.environ)
 os.environ["ROS_DOMAIN_ID"] = str(DOMAIN)
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="chute_mapper_test_ros_log_"))
-os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(ROOT / "launch_scripts" / "fastdds_profile.xml")
 
 
 @pytest.fixture(scope="session")

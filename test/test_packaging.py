@@ -37,6 +37,8 @@ def test_wheel_installs_the_ament_index_marker_and_package_xml(tmp_path):
     assert any(n.endswith("share/ament_index/resource_index/packages/chute_mapper") for n in data)
     assert any(n.endswith("share/chute_mapper/package.xml") for n in data)
     assert any(n.endswith("sim_node/scenarios/large_scale.yaml") for n in names)
+    assert "chute_mapper/config/fastdds_localhost.xml" in names  # the loopback-only DDS profile (docs/reliability.md)
+    assert any(n.endswith("share/chute_mapper/config/fastdds_localhost.xml") for n in data)
     entry = next(n for n in names if n.endswith("entry_points.txt"))
     text = zipfile.ZipFile(wheel).read(entry).decode()
     assert "chute-mapper = chute_mapper.cli:main" in text

@@ -128,3 +128,53 @@ def test_bad_parameters_name_the_parameter(simplified):
         DaySource(large, "history", 1, 0, "2025-01-06", ["1999-01-01"])
     with pytest.raises(ConfigError, match="history_dates"):
         DaySource(large, "history", 1, 0, "2025-01-06", [""])
+
+
+def test_a_day_counts_its_steps_and_says_when_it_stopped_early(simplified):
+    session, info, obs = _session(simplified)
+    for _ in range(3):
+        session.open_step(obs.step, now=0.0)
+        session.close_step(obs)
+        obs = session.floor.observe()
+    summary = session.summary()
+    assert (summary["steps_run"], summary["aborted"]) == (3, True)
+    while not session.floor.done:
+        session.open_step(obs.step, now=0.0)
+        session.close_step(obs)
+        obs = session.floor.observe()
+    assert session.steps_run == simplified.config.floor.n_steps and not session.aborted
+    session.begin_day(1)
+    assert session.steps_run == 0
+
+
+def test_a_complete_day_ends_with_its_end_clock_a_stopped_one_at_its_last_step(simplified):
+    import datetime as dt
+
+    from sim_node.session import day_end_ns
+    from sim_node.topics import step_time_ns
+
+    cfg, date = simplified.config.floor, dt.date(2025, 1, 6)
+    end = step_time_ns(date, cfg.n_steps, cfg.step_minutes)
+    assert day_end_ns(date, cfg.n_steps, cfg) == (end, end)
+    # stopped after 4 steps (0..3): no end-of-day clock; the metrics carry step 3's time, where the bag ends
+    assert day_end_ns(date, 4, cfg) == (None, step_time_ns(date, 3, cfg.step_minutes))
+    assert day_end_ns(date, 0, cfg) == (None, None)  # stopped before any step: no metrics either
+
+
+def test_the_date_of_each_day_in_floor_info_is_the_one_the_sim_simulates(simplified, large_scale):
+    import datetime as dt
+
+    from sim_node.topics import day_date
+
+    src = DaySource(simplified, "group", 2, seed=7, start_date="2025-03-30")
+    sim = {"source": "group", "start_date": "2025-03-30", "history_dates": [""]}
+    for d in range(3):
+        info, _ = src.start(simplified.floor(), d)
+        assert day_date(sim, d) == info.date == dt.date(2025, 3, 30) + dt.timedelta(days=d)
+    dates = [d.date.isoformat() for d in large_scale.history.days[5:7]]
+    src = DaySource(large_scale, "history", 1, seed=0, start_date="2025-01-06", history_dates=dates)
+    sim = {"source": "history", "start_date": "2025-01-06", "history_dates": dates}
+    for d in range(2):
+        info, _ = src.start(large_scale.floor(), d)
+        assert day_date(sim, d) == info.date
+    assert day_date(sim, 2) is None and day_date({}, 0) is None and day_date({"start_date": "x"}, 0) is None

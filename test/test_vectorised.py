@@ -257,31 +257,22 @@ def test_drmarl_with_online_q_cb_saves_the_refitted_predictor(tmp_path, simplifi
     load_model(run.path / "q_cb_online", simplified.config.floor, kind="cb")
 
 
-def test_dqfd_keeps_the_imitation_loss_on_demonstrations_during_rl(simplified):
+def test_dqfd_keeps_the_imitation_loss_on_demonstrations_during_rl(simplified, monkeypatch):
     """With imitation_weight_rl, the RL updates also fit the demonstrations: a run that starts from the same warm
     start agrees with the rule on more demonstrated actions than one without."""
+    import chute_mapper.learning.training.loop as loop
+    from chute_mapper.learning.qnet import q_values
+
     base = dict(episodes=6, observation="reactive_hint", warm_start_days=10, warm_start_updates=200,
                 learning_starts=10, eval_every=0, imitation_margin=0.2, lr=3e-3)
+    made = []
+    original = loop._parts
+    monkeypatch.setattr(loop, "_parts", lambda *a, **kw: made.append(original(*a, **kw)) or made[-1])
     agree = {}
     for w in (0.0, 5.0):
         cfg = default_train_config("simplified").with_overrides(**base, imitation_weight_rl=w)
-        import chute_mapper.learning.training.loop as loop
-
-        kept = {}
-        original = loop._parts
-
-        def keep(*a, **kw):
-            kept.update(original(*a, **kw))
-            return kept
-
-        loop._parts = keep
-        try:
-            res = train_vdn(simplified, cfg, EpisodeGroups([0, 4, 8]), 2, progress=False)
-        finally:
-            loop._parts = original
-        demos = kept["demos"]
-        from chute_mapper.learning.qnet import q_values
-
+        res = train_vdn(simplified, cfg, EpisodeGroups([0, 4, 8]), 2, progress=False)
+        demos = made[-1]["demos"]
         q = q_values(res.net, demos.arrays[0][: demos.size])
         agree[w] = float((q.argmax(-1) == demos.arrays[1][: demos.size]).mean())
     assert agree[5.0] > agree[0.0]

@@ -20,6 +20,7 @@ import yaml
 from rclpy.node import Node
 from std_msgs.msg import String
 
+from chute_mapper.learning.deployment import scenario_warning
 from chute_mapper.learning.deployment import warning as deployment_warning
 from chute_mapper.learning.learned_policy import Decision, VDNPolicy, set_torch_threads
 from chute_mapper.learning.model_io import resolve_model
@@ -94,12 +95,9 @@ class MapperNode(Node):
             return
         self.policy = policy
         manifest = policy.manifest
-        mdigest = manifest.scenario_digest
-        if mdigest and mdigest != scenario.digest():
-            self.get_logger().warning(
-                f"model {path} was trained on scenario '{manifest.scenario_name}' digest {mdigest}; "
-                f"this floor is '{scenario.name}' digest {scenario.digest()} (same shape, other parameters)"
-            )
+        other_floor = scenario_warning(manifest, scenario)
+        if other_floor:
+            self.get_logger().warning(f"model {path} {other_floor}")
         summary = info_summary(path, manifest, self.p["solver"], scenario.name)
         if "warning" in summary:
             self.get_logger().warning(f"{path}: {summary['warning']}")
@@ -140,7 +138,7 @@ def main(args=None) -> int:
                     announced = True
             return 0
 
-    return run_main(NODE_NAME, body)
+    return run_main(NODE_NAME, body, MAPPER_PARAMS, __doc__, args)
 
 
 if __name__ == "__main__":
