@@ -1,5 +1,6 @@
 import json
 import shutil
+from pathlib import Path
 
 import pytest
 import torch
@@ -149,3 +150,23 @@ def test_a_manifest_field_of_the_wrong_type_is_refused_naming_the_field(tmp_path
         (path / "manifest.json").write_text(json.dumps(bad))
         with pytest.raises(ModelError, match=words):
             read_manifest(path)
+
+
+def test_a_kill_while_saving_never_pairs_new_weights_with_an_old_manifest(tmp_path, monkeypatch):
+    import chute_mapper.learning.model_io as mio
+    from chute_mapper.learning.model_io import resolve_model
+
+    model = tmp_path / "m"
+    shutil.copytree(resolve_model("default", "simplified"), model)
+    loaded = load_model(model)
+
+    def killed(tensors, filename):
+        Path(filename).write_bytes(b"half")  # the process dies while writing the weights
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(mio, "save_file", killed)
+    with pytest.raises(KeyboardInterrupt):
+        mio.save_model(model, loaded.net, {k: v for k, v in json.loads((model / "manifest.json").read_text()).items()
+                                           if k not in ("format", "created")})
+    with pytest.raises(ModelError, match="not a model directory"):
+        load_model(model)

@@ -57,11 +57,16 @@ def _write_manifest(path: Path, full: dict[str, Any]) -> None:
 
 
 def save_model(path: str | Path, net: torch.nn.Module, manifest: dict[str, Any]) -> Path:
-    """Write weights + manifest atomically enough: the manifest is written last."""
+    """Write weights + manifest so that a kill at any point never leaves a model that loads wrong: an old manifest
+    is removed first, the weights are written to a temporary file and renamed, the manifest (atomic) comes last.
+    A directory without a manifest is not a model (readers say so), so it is either the new model or none."""
     path = Path(path)
     path.mkdir(parents=True, exist_ok=True)
+    (path / MANIFEST).unlink(missing_ok=True)
     tensors = {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}
-    save_file(tensors, str(path / WEIGHTS))
+    tmp = path / f".{WEIGHTS}.tmp"
+    save_file(tensors, str(tmp))
+    os.replace(tmp, path / WEIGHTS)
     created = dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
     _write_manifest(path, {"format": FORMAT, "created": created, **manifest})
     return path
