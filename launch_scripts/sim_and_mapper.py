@@ -31,6 +31,7 @@ if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from launch_scripts.processes import ROOT, LogRelay, NodeProcess, adopt_ros_env, choose_domain, ros_env  # noqa: E402
+from launch_scripts.progress import DayProgress  # noqa: E402
 from launch_scripts.supervision import Supervisor, segment_path  # noqa: E402
 
 
@@ -108,6 +109,7 @@ class Launcher:
         self.args = args
         self.plan = plan
         self.node = None  # the launcher's rclpy node, once rclpy is initialised
+        self.progress: DayProgress | None = None  # a line every few seconds while a day runs
         self.procs: list[NodeProcess] = []
         self.stop_requested = False
         self.metrics_msgs: list = []
@@ -193,6 +195,7 @@ class Launcher:
         a, node = self.args, self.node
         for topic, sink in ((T.DAY_METRICS, self.metrics_msgs), (T.MAPPER_INFO, self.mapper_info)):
             subscription(node, topic, sink.append)
+        subscription(node, T.FLOOR_OUTCOME, self.on_outcome)
         client = node.create_client(Trigger, T.START_DAY_SERVICE)
         self.spin_until(lambda: client.service_is_ready(), a.ready_timeout, "the simulator's start_day service")
         if not a.no_mapper:
@@ -214,6 +217,7 @@ class Launcher:
 
         a = self.args
         n_steps = Scenario.load(a.scenario).config.floor.n_steps
+        self.progress = DayProgress(n_steps)
         per_day = n_steps * (a.assignment_timeout if a.mode == "lockstep" else a.step_period) + 60
         for d in range(self.plan.n_days):
             m = self.run_day(client, d, per_day)
@@ -226,6 +230,23 @@ class Launcher:
                 file=self.say_to, flush=True,
             )
 
+    def on_outcome(self, msg) -> None:
+        from sim_node import topics as T
+
+        if self.progress is None:
+            return
+        try:
+            table = T.parse_table(msg, T.OUTCOME_FIELDS)
+            step, day = T.step_day(table)
+        except T.TopicError:
+            return  # the sim's own message: the recorder and the bag keep it; progress can skip it
+        self.progress.outcome(day, step, bool(table["fallback"][0]))
+
+    def say_progress(self) -> None:
+        line = self.progress.line(time.monotonic()) if self.progress is not None else None
+        if line:
+            print(line, file=self.say_to, flush=True)
+
     def run_day(self, client, d: int, timeout: float) -> dict:
         from std_srvs.srv import Trigger
 
@@ -235,7 +256,11 @@ class Launcher:
         self.spin_until(fut.done, 30, "start_day to answer")
         if not fut.result().success:
             raise RuntimeError(f"the simulator refused day {d}: {fut.result().message}")
-        self.spin_until(lambda: len(self.metrics_msgs) > d, timeout, f"day {d} to finish")
+        def finished() -> bool:
+            self.say_progress()
+            return len(self.metrics_msgs) > d
+
+        self.spin_until(finished, timeout, f"day {d} to finish")
         return T.parse_day_metrics(self.metrics_msgs[d])
 
     def shutdown(self) -> list[str]:
