@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from conftest import DOMAIN, ROOT
-from launch_scripts.processes import BIN, NodeProcess, ros_env
+from launch_scripts.processes import NodeProcess, find_executable, ros_env
 from sim_node import topics as T
 from sim_node.node_runtime import subscription
 
@@ -142,6 +142,7 @@ def test_a_mapper_killed_under_the_launcher_is_restarted_and_the_day_completes(r
     assert res["restarts"] == {"mapper_node": 1, "recorder": 0} and res["failed"] == [] and res["gave_up"] == {}
     assert "mapper_node killed by SIGKILL; restarting it in 0.5 s (restart 1 of at most 3)" in err
     assert "mapper_node restarted (pid" in err and "mapper_node is ready again" in err
+    assert re.search(r"^day 0: step \d+/132, \d+ on the fallback so far$", err, flags=re.M)  # ~20 s: progress said
     day = res["days"][0]
     flags = np.array([int(t["fallback"][0]) for _, _, t in sorted(_bag_tables(tmp_path / "run" / "bag",
                                                                                T.FLOOR_OUTCOME))])
@@ -178,8 +179,8 @@ def test_a_recorder_killed_under_the_launcher_writes_a_new_segment_and_the_old_o
     assert f"recording to {seg}; {bag} was left open: chute-mapper bag recover {bag} repairs it" in err
     with pytest.raises(BagError, match="metadata.yaml is missing"):
         info(bag)  # torn by the kill
-    r = subprocess.run([str(BIN / "chute-mapper"), "bag", "recover", str(bag)], capture_output=True, text=True,
-                       timeout=120)
+    r = subprocess.run([str(find_executable("chute-mapper")), "bag", "recover", str(bag)], capture_output=True,
+                       text=True, timeout=120)
     assert r.returncode == 0 and "recovered" in r.stdout, r.stdout + r.stderr
     before = [s for s, _, _ in _bag_tables(tmp_path / "run" / "bag_recovered", T.FLOOR_STATE)]
     after = [s for s, _, _ in _bag_tables(seg, T.FLOOR_STATE)]
