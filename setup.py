@@ -24,9 +24,14 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/scenarios", glob("sim_node/scenarios/*.yaml")),
-        ("share/" + package_name + "/config", glob("chute_mapper/config/*.xml")),
+        ("share/" + package_name + "/config", glob("chute_mapper/config/*.xml")),  # the loopback-only DDS profile
+        ("share/" + package_name + "/params", glob("params/*.yaml")),  # example params files, one per node
+        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),  # ros2 launch chute_mapper ...
     ],
     install_requires=["setuptools"],
+    # colcon test runs pytest only for a package that declares it as a test dependency (else: 0 tests, success);
+    # the versions are pinned in requirements.txt
+    extras_require={"test": ["pytest", "pytest-timeout", "hypothesis"]},
     python_requires=">=3.11",
     zip_safe=True,
     maintainer="chute_mapper developers",

@@ -7,12 +7,17 @@ it is given (``choose_domain``: ``--domain``, else ``ROS_DOMAIN_ID`` when set, e
 tests set their own random one). Nodes print ``READY ...`` on stdout when they are set up; ``wait_ready``
 waits for that line; ``respawn`` starts a dead node again with the same arguments (or changed parameters).
 ``LogRelay`` shows the nodes' warnings and errors on the launcher's console.
+
+Node executables are found by ``find_executable``: next to the interpreter (the project's venv, where pip puts
+console scripts), else in ``<prefix>/lib/chute_mapper`` of the package's install prefix in the ament index (a colcon
+workspace), else on ``PATH``.
 """
 
 from __future__ import annotations
 
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -24,7 +29,60 @@ from chute_mapper.ros.dds import ENV_KEYS, localhost_env
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-BIN = Path(sys.executable).parent
+BIN = Path(sys.executable).parent  # where pip puts the package's console scripts (the project's venv)
+PACKAGE = "chute_mapper"  # the ROS package: colcon installs its executables in <prefix>/lib/chute_mapper
+
+
+class ExecutableNotFoundError(FileNotFoundError):
+    """A node executable is in none of the places ``find_executable`` looks; the message names each of them."""
+
+
+def ament_lib_dir(package: str = PACKAGE) -> tuple[Path | None, str]:
+    """``<prefix>/lib/<package>`` for the package's install prefix in the ament index (``AMENT_PREFIX_PATH``, as
+    a sourced colcon workspace sets it), or None and the reason it is not known."""
+    try:
+        from ament_index_python.packages import get_package_prefix
+    except ImportError:
+        return None, "ament_index_python is not importable"
+    try:
+        return Path(get_package_prefix(package)) / "lib" / package, ""
+    except (KeyError, OSError, ValueError) as exc:  # not registered (a KeyError); AMENT_PREFIX_PATH unset (OSError)
+        return None, f"{package} is not in the ament index: {exc.args[0] if exc.args else exc}"
+
+
+def _runnable(path: Path) -> bool:
+    return path.is_file() and os.access(path, os.X_OK)
+
+
+def find_executable(name: str, path: str | None = None) -> Path:
+    """The node executable (or ``chute-mapper``) ``name``, looked for in this order:
+
+    1. next to the Python interpreter (``BIN``: the project's venv, where ``pip install`` puts console scripts);
+    2. ``<prefix>/lib/chute_mapper``, the prefix being the package's in the ament index (a colcon workspace:
+       ``colcon build`` installs the executables there, ``source install/setup.bash`` registers the prefix);
+    3. ``PATH`` (``path``, else the environment's).
+
+    ExecutableNotFoundError, naming every place looked at, when it is in none."""
+    looked = []
+    here = BIN / name
+    if _runnable(here):
+        return here
+    looked.append(f"next to the interpreter ({here})")
+    lib, why = ament_lib_dir()
+    if lib is not None:
+        if _runnable(lib / name):
+            return lib / name
+        looked.append(f"in the package's prefix in the ament index ({lib / name})")
+    else:
+        looked.append(f"in <prefix>/lib/{PACKAGE} ({why})")
+    search = os.environ.get("PATH", os.defpath) if path is None else path
+    found = shutil.which(name, path=search)
+    if found:
+        return Path(found)
+    looked.append(f"on PATH ({search})")
+    raise ExecutableNotFoundError(
+        f"executable {name!r} not found: looked " + "; ".join(looked) + ". Install the package: `make venv` "
+        "(pip install -e .), or `colcon build` in a workspace and `source install/setup.bash`")
 
 
 DOMAIN_IDS = range(0, 233)  # Fast DDS: 233 and above fail ("port number is too high")
@@ -79,7 +137,7 @@ def node_argv(executable: str, params: dict | None, params_file: Path | None = N
               namespace: str | None = None) -> list[str]:
     """A node executable with ``--ros-args``: ``namespace`` (``-r __ns:=/site1``: the node and its relative
     topics move there), then the params file, then each parameter as ``-p``."""
-    argv = [str(BIN / executable), "--ros-args"]
+    argv = [str(find_executable(executable)), "--ros-args"]
     if namespace is not None:
         argv += ["-r", f"__ns:={namespace}"]
     if params_file is not None:

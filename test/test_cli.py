@@ -67,8 +67,9 @@ def test_bad_input_is_one_line_not_a_traceback(capsys, args, words):
 
 
 def test_console_script_is_installed():
-    exe = Path(sys.executable).parent / "chute-mapper"
-    assert exe.exists(), "run `make venv` (pip install -e .) first"
+    from launch_scripts.processes import find_executable
+
+    exe = find_executable("chute-mapper")  # the venv's (make venv), or a colcon workspace's lib/chute_mapper
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     r = subprocess.run(
         [str(exe), "simulate", "--days", "1", "--json"], capture_output=True, text=True, env=env, timeout=120

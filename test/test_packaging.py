@@ -39,6 +39,9 @@ def test_wheel_installs_the_ament_index_marker_and_package_xml(tmp_path):
     assert any(n.endswith("sim_node/scenarios/large_scale.yaml") for n in names)
     assert "chute_mapper/config/fastdds_localhost.xml" in names  # the loopback-only DDS profile (docs/reliability.md)
     assert any(n.endswith("share/chute_mapper/config/fastdds_localhost.xml") for n in data)
+    for node in ("sim_node", "mapper_node", "recorder"):  # example params files, keyed by the node's name
+        assert any(n.endswith(f"share/chute_mapper/params/{node}.yaml") for n in data), node
+    assert any(n.endswith("share/chute_mapper/launch/sim_and_mapper.launch.py") for n in data)
     entry = next(n for n in names if n.endswith("entry_points.txt"))
     text = zipfile.ZipFile(wheel).read(entry).decode()
     assert "chute-mapper = chute_mapper.cli:main" in text
