@@ -7,3 +7,4 @@ mapper_node:
     model: default     # a model directory, or default: the shipped model of the floor's scenario
     solver: dp         # integer program solver: dp or ortools
     torch_threads: 1   # threads of the Q' forward pass (can be set while running)
+    guard: tuned_reactive  # when the shift monitor flags the day: off, reactive or tuned_reactive

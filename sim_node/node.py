@@ -36,8 +36,8 @@ from sim_node.readiness import missing_subscribers
 from sim_node.scenario import Scenario
 from sim_node.session import DaySession, DaySource, day_end_ns
 
-INFO_PARAMS = ("mode", "seed", "group", "source", "fallback", "assignment_timeout_s", "step_period_s", "start_date",
-               "history_dates")  # the dates: what a day's step is in simulated time (topics.day_date)
+INFO_PARAMS = ("mode", "seed", "group", "source", "induction", "fallback", "assignment_timeout_s", "step_period_s",
+               "start_date", "history_dates")  # the dates: what a day's step is in simulated time (topics.day_date)
 PUBLISHED = (T.CLOCK, T.FLOOR_INFO, T.FLOOR_STATE, T.FLOOR_INDUCTION, T.FLOOR_OUTCOME, T.DAY_METRICS)
 NODE_NAME = "sim_node"  # the executable's name, so a params file keyed sim_node: applies
 ACK_LINGER_S = 2.0  # before exiting, at most this long for every subscriber to acknowledge what the sim published
@@ -50,8 +50,9 @@ class SimNode(Node):
         self.scenario = Scenario.load(self.p["scenario"])
         self.cfg = self.scenario.config.floor
         p = self.p
-        self.days = DaySource(self.scenario, p["source"], p["group"], p["seed"], p["start_date"], p["history_dates"])
-        self.session = DaySession(self.scenario.floor(), p["fallback"])
+        self.days = DaySource(self.scenario, p["source"], p["group"], p["seed"], p["start_date"], p["history_dates"],
+                              p["induction"])
+        self.session = DaySession(self.days.floor(), p["fallback"])
         self.pub = {t: publisher(self, t) for t in PUBLISHED}
         self.assignment_sub = subscription(self, T.ASSIGNMENT, self.on_assignment)
         self.create_service(Trigger, T.relative(T.START_DAY_SERVICE), self.on_start_day)
@@ -159,7 +160,8 @@ class SimNode(Node):
         floor, session = self.session.floor, self.session
         info, obs = self.days.start(floor, self.day)
         session.begin_day(self.day)
-        self.get_logger().info(f"day {info.day} ({info.date}, group {info.group + 1}) starts: {self.p['mode']}")
+        drawn = f"group {info.group + 1}" if info.group >= 0 else f"induction {info.label}"
+        self.get_logger().info(f"day {info.day} ({info.date}, {drawn}) starts: {self.p['mode']}")
         lockstep = self.p["mode"] == "lockstep"
         if lockstep and self.mapper_seen and not self.mapper_connected():
             self.wait_for_mapper()  # a mapper announced itself (now or on an earlier day): let its endpoints match
@@ -207,6 +209,7 @@ class SimNode(Node):
             "day": info.day, "date": info.date.isoformat(), "group": info.group + 1, "group_label": info.label,
             "seed": int(self.p["seed"]), "source": self.p["source"], "mode": self.p["mode"],
             **self.session.summary(), "day_wall_s": round(wall_s, 4),
+            **({"induction": self.p["induction"]} if self.p["induction"] else {}),
         }
         self.pub[T.DAY_METRICS].publish(T.day_metrics_msg(m, extra, end_ns, self.scenario.name))
         ended = (f"aborted after {self.session.steps_run} of {self.cfg.n_steps} steps" if self.session.aborted

@@ -120,6 +120,9 @@ SIM_PARAMS: dict[str, Param] = {
     "group": Param(1, "induction group, numbered from 1 (source group)", check=at_least(1)),
     "source": Param("group", "group: sample each day from the group's distribution; history: replay history days",
                     check=one_of("group", "history")),
+    "induction": Param("", "source group: empty draws each day from the group; the name of an out-of-set distribution "
+                       "of the scenario's history (Y5 w01-13, Y5 w14-26, Y5 w27-39, Y5 w40-52: the history one year "
+                       "further on) draws every day from it instead, outside the model's training set"),
     "history_dates": Param([""], "source history: ISO dates of synthetic-history days, one per simulated day",
                            check=iso_dates),
     "seed": Param(0, "seed of the day sampler", check=at_least(0)),

@@ -30,6 +30,7 @@ import numpy as np
 from sim_node.config import ConfigError, FloorConfig
 from sim_node.fallback import reactive_action
 from sim_node.floor import Floor, FloorObservation, InfeasibleActionError, StepOutcome
+from sim_node.induction import GroupSet, InductionDistribution
 from sim_node.scenario import Scenario
 from sim_node.seeds import day_seed
 from sim_node.topics import step_time_ns
@@ -45,15 +46,33 @@ COUNTS = MESSAGE_COUNTS + CAUSES
 class DayInfo:
     day: int  # index of the day in this run
     date: dt.date
-    group: int  # 0-based induction group
+    group: int  # 0-based induction group; -1: none of the scenario's (an ``induction`` override)
     label: str
 
 
+def out_of_set_distribution(scenario: Scenario, name: str) -> InductionDistribution:
+    """The scenario's out-of-set distribution ``name`` (``SyntheticHistory.out_of_set_distributions``: its history
+    one year further on, ``Y5 w01-13`` ...): what the sim's ``induction`` parameter names."""
+    hist = scenario.history
+    if hist is None:
+        raise ConfigError(f"parameter induction = {name!r}: scenario '{scenario.name}' has no history, so it has no "
+                          "out-of-set distributions (leave induction empty)")
+    dists = {d.name: d for d in hist.out_of_set_distributions()}
+    if name not in dists:
+        raise ConfigError(f"parameter induction = {name!r}: must be empty (the group's distribution) or one of "
+                          f"{', '.join(dists)}")
+    return dists[name]
+
+
 class DaySource:
-    """Which day is day ``d`` of a run: a fresh day of one group (``group``), or a history day (``history``)."""
+    """Which day is day ``d`` of a run: a fresh day of one group (``group``), or a history day (``history``).
+
+    ``induction`` (source group only) names an out-of-set distribution (``out_of_set_distribution``) that every day
+    is drawn from instead of the group's, as the in-process evaluator draws it (``evaluate --out-of-set``): day ``d``
+    of seed ``s`` is the same day in both. Its days belong to no group of the scenario (``DayInfo.group`` -1)."""
 
     def __init__(self, scenario: Scenario, source: str, group: int, seed: int, start_date: str,
-                 history_dates: list[str] | tuple[str, ...] = ()):
+                 history_dates: list[str] | tuple[str, ...] = (), induction: str = ""):
         if source not in SOURCES:
             raise ConfigError(f"parameter source must be group or history, got {source!r}")
         self.scenario, self.source, self.seed = scenario, source, int(seed)
@@ -63,6 +82,16 @@ class DaySource:
         except (TypeError, ValueError):
             raise ConfigError(f"start_date must be an ISO date, got {start_date!r}") from None
         self.history_days = self._history_days([d for d in history_dates if d]) if source == "history" else []
+        if induction and source != "group":
+            raise ConfigError(f"parameter induction = {induction!r} needs source group (history days are replayed "
+                              "as recorded)")
+        self.override = out_of_set_distribution(scenario, induction) if induction else None
+
+    def floor(self) -> Floor:
+        """The floor to run the days on: the scenario's, or one whose only group is the ``induction`` override."""
+        if self.override is None:
+            return self.scenario.floor()
+        return Floor(self.scenario.config.floor, GroupSet([self.override]))
 
     def _history_days(self, dates: list[str]) -> list:
         hist = self.scenario.history
@@ -83,15 +112,17 @@ class DaySource:
         return len(self.history_days) if self.source == "history" else None
 
     def start(self, floor: Floor, day: int) -> tuple[DayInfo, FloorObservation]:
-        """Reset ``floor`` to day ``day``: the same day the in-process runner simulates for that seed."""
+        """Reset ``floor`` (``self.floor()``) to day ``day``: the same day the in-process runner simulates for that
+        seed."""
         if self.source == "history":
             hd = self.history_days[day]
             obs = floor.reset_recorded(self.scenario.history.day_counts(hd), label=f"history day {hd.date}")
-            date, group = hd.date, hd.group
-        else:
-            date, group = self.start_date + dt.timedelta(days=day), self.group
-            obs = floor.reset(day_seed(self.seed, day), group)
-        return DayInfo(day, date, group, self.scenario.groups.labels[group]), obs
+            return DayInfo(day, hd.date, hd.group, self.scenario.groups.labels[hd.group]), obs
+        date = self.start_date + dt.timedelta(days=day)
+        if self.override is not None:
+            return DayInfo(day, date, -1, self.override.name), floor.reset(day_seed(self.seed, day), 0)
+        obs = floor.reset(day_seed(self.seed, day), self.group)
+        return DayInfo(day, date, self.group, self.scenario.groups.labels[self.group]), obs
 
 
 @dataclass(frozen=True)

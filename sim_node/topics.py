@@ -37,6 +37,8 @@ DAY_METRICS = "/floor/day_metrics"
 ASSIGNMENT = "/chute_assignment"
 MAPPER_LATENCY = "/mapper/latency"
 MAPPER_INFO = "/mapper/info"
+MAPPER_SHIFT = "/mapper/shift"
+MAPPER_DAY_REPORT = "/mapper/day_report"
 START_DAY_SERVICE = "/sim/start_day"
 
 TYPES = {
@@ -49,8 +51,11 @@ TYPES = {
     ASSIGNMENT: "std_msgs/msg/Int32MultiArray",
     MAPPER_LATENCY: "std_msgs/msg/Float64MultiArray",
     MAPPER_INFO: "std_msgs/msg/String",
+    MAPPER_SHIFT: "std_msgs/msg/Float64MultiArray",
+    MAPPER_DAY_REPORT: "diagnostic_msgs/msg/DiagnosticArray",
 }
-LATCHED = {FLOOR_INFO, MAPPER_INFO, DAY_METRICS}  # transient local: late joiners get the last ones
+LATCHED = {FLOOR_INFO, MAPPER_INFO, DAY_METRICS, MAPPER_DAY_REPORT}  # transient local: late joiners get the last ones
+DAY_TOPICS = frozenset({DAY_METRICS, MAPPER_DAY_REPORT})  # one message a day, latched 100 deep, stamped at its end
 RECORDED = (
     CLOCK,
     FLOOR_INFO,
@@ -61,6 +66,8 @@ RECORDED = (
     ASSIGNMENT,
     MAPPER_LATENCY,
     MAPPER_INFO,
+    MAPPER_SHIFT,
+    MAPPER_DAY_REPORT,
 )
 
 ABSOLUTE = frozenset({CLOCK})  # names that stay absolute in every namespace
@@ -100,6 +107,10 @@ ASSIGNMENT_FIELDS = ("step", "day", "new_chutes")
 INDUCTION_FIELDS = ("step", "day", "arrived")
 OUTCOME_FIELDS = ("step", "day", "new_chutes", "fallback", "inducted", "sorted", "recirculated", "released")
 LATENCY_FIELDS = ("step", "day", "latency_ms", "qnet_ms", "solve_ms")
+# mapper/shift: one column per top group (heaviest first), ``group_index`` into mapper/info's shift_monitor.groups
+SHIFT_FIELDS = ("step", "day", "group_index", "weight", "deviance", "statistic", "threshold", "out_of_set",
+                "flagged_since", "guarded")
+SHIFT_COLUMN = "rank"
 FIELD_PREFIX = "field:"
 INFO_FORMAT = "chute_mapper.floor_info/1"
 DAY_START_HOUR = 6  # the simulated floor opens at 06:00 (UTC) of the day's date
@@ -121,7 +132,7 @@ def qos(topic: str, depth: int | None = None):
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     if topic in LATCHED:
-        d = depth or (100 if topic == DAY_METRICS else 1)
+        d = depth or (100 if topic in DAY_TOPICS else 1)
         return QoSProfile(
             depth=d,
             history=HistoryPolicy.KEEP_LAST,
@@ -179,8 +190,10 @@ def clock_ns(msg) -> int:
 
 
 # ---------------------------------------------------------------------------------------------- tables
-def table_msg(fields: Sequence[str], columns: Mapping[str, Any], n: int, float64: bool = False):
-    """A field x destination MultiArray; scalars in ``columns`` fill their whole row."""
+def table_msg(fields: Sequence[str], columns: Mapping[str, Any], n: int, float64: bool = False,
+              column: str = "destination"):
+    """A field x destination MultiArray; scalars in ``columns`` fill their whole row. ``column`` labels the second
+    dimension (``rank`` for mapper/shift's top groups)."""
     from std_msgs.msg import Float64MultiArray, Int32MultiArray, MultiArrayDimension
 
     msg = Float64MultiArray() if float64 else Int32MultiArray()
@@ -190,7 +203,7 @@ def table_msg(fields: Sequence[str], columns: Mapping[str, Any], n: int, float64
         rows[i] = columns[name]
     msg.layout.dim = [
         MultiArrayDimension(label=FIELD_PREFIX + ",".join(fields), size=F, stride=F * n),
-        MultiArrayDimension(label="destination", size=n, stride=n),
+        MultiArrayDimension(label=column, size=n, stride=n),
     ]
     msg.layout.data_offset = 0
     msg.data = array.array("d" if float64 else "i", rows.tobytes())
@@ -330,20 +343,56 @@ def scenario_from_info(info: Mapping[str, Any]) -> ScenarioConfig:
 
 
 # ---------------------------------------------------------------------------------------------- metrics
-def day_metrics_msg(metrics: DayMetrics, extra: Mapping[str, Any], stamp_ns: int, scenario_name: str):
+def _key_values_msg(name: str, hardware_id: str, message: str, values: Mapping[str, Any], stamp_ns: int,
+                    none: str = "None"):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
     arr = DiagnosticArray()
     arr.header.stamp.sec, arr.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
     st = DiagnosticStatus()
     st.level = DiagnosticStatus.OK
-    st.name = "chute_mapper/day_metrics"
-    st.hardware_id = scenario_name
-    st.message = f"day {extra.get('day')} ({extra.get('date')}) finished"
-    values = {**{k: v for k, v in extra.items()}, **metrics.to_dict()}
-    st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    st.name = name
+    st.hardware_id = hardware_id
+    st.message = message
+    st.values = [KeyValue(key=str(k), value=none if v is None else str(v)) for k, v in values.items()]
     arr.status = [st]
     return arr
+
+
+def day_metrics_msg(metrics: DayMetrics, extra: Mapping[str, Any], stamp_ns: int, scenario_name: str):
+    values = {**{k: v for k, v in extra.items()}, **metrics.to_dict()}
+    message = f"day {extra.get('day')} ({extra.get('date')}) finished"
+    return _key_values_msg("chute_mapper/day_metrics", scenario_name, message, values, stamp_ns)
+
+
+MAPPER_REPORT_NAME = "chute_mapper/mapper_day_report"
+MAPPER_REPORT_TYPES: dict[str, Any] = {
+    **dict.fromkeys(("day", "steps_observed", "decisions", "guard_decisions", "switches", "flagged_at",
+                     "guard_from"), int),
+    **dict.fromkeys(("statistic_max", "threshold"), float),
+    "complete": lambda text: text.strip().lower() in ("true", "1"),
+}
+
+
+def mapper_day_report_msg(values: Mapping[str, Any], stamp_ns: int, scenario_name: str):
+    """``mapper/day_report``: the mapper's record of a day (its shift monitor and guard: docs/topics.md) as key/value
+    pairs, stamped like the day's metrics; a None value is sent as an empty string."""
+    message = f"day {values.get('day')}: {values.get('switches', 0)} guard switch(es)"
+    return _key_values_msg(MAPPER_REPORT_NAME, scenario_name, message, values, stamp_ns, none="")
+
+
+def parse_mapper_day_report(msg) -> dict[str, Any]:
+    """The values of a ``mapper/day_report`` message, typed (MAPPER_REPORT_TYPES; an empty value is None)."""
+    if not msg.status:
+        raise TopicError("mapper day report message has no status")
+    out: dict[str, Any] = {}
+    for kv in msg.status[0].values:
+        conv = MAPPER_REPORT_TYPES.get(kv.key, str)
+        try:
+            out[kv.key] = None if kv.value == "" else conv(kv.value)
+        except ValueError:
+            out[kv.key] = kv.value
+    return out
 
 
 METRIC_TYPES = {

@@ -102,3 +102,14 @@ def test_a_malformed_table_is_logged_at_the_latest_clock(info_text):
     bad.data = np.arange(4, dtype=np.int32).tolist()
     assert _offer(lc, T.ASSIGNMENT, bad) == [(T.ASSIGNMENT, _at(7))]
     assert _offer(lc, T.ASSIGNMENT, _table(T.ASSIGNMENT_FIELDS, 2, -1)) == [(T.ASSIGNMENT, _at(7))]  # no such day
+
+
+def test_the_mappers_shift_readings_at_their_step_and_its_day_report_at_its_stamp(info_text):
+    lc = LogClock()
+    lc.offer(T.FLOOR_INFO, _info(info_text), b"")
+    lc.offer(T.CLOCK, T.clock_msg(_at(6)), b"")
+    cols = {f: 0.0 for f in T.SHIFT_FIELDS} | {"step": 4, "day": 1}
+    shift = T.table_msg(T.SHIFT_FIELDS, cols, 3, float64=True, column=T.SHIFT_COLUMN)
+    assert _offer(lc, T.MAPPER_SHIFT, shift) == [(T.MAPPER_SHIFT, _at(4, day=1))]
+    report = T.mapper_day_report_msg({"day": 1, "switches": 0}, _at(10, day=1), "simplified")
+    assert _offer(lc, T.MAPPER_DAY_REPORT, report) == [(T.MAPPER_DAY_REPORT, _at(10, day=1))]

@@ -129,3 +129,41 @@ def test_an_unusable_floor_info_or_model_ends_the_mapper_with_one_clear_error(ro
         ros.destroy_publisher(info_pub)
     out = mapper.output()
     assert code == 3 and expected in out and "READY" not in out and "Traceback" not in out, out
+
+
+def _induction(step, day, n):
+    return T.table_msg(T.INDUCTION_FIELDS, {"step": step, "day": day, "arrived": np.ones(n, dtype=np.int32)}, n)
+
+
+def test_bad_induction_is_warned_about_once_a_day_and_the_mapper_keeps_serving(ros, tmp_path, simplified):
+    """A wrong-sized induction table (twice), a day that starts mid-way, an earlier day's induction: one warning
+    each, no crash, and the next state is answered (by the unguarded model)."""
+    answers = []
+    info_pub = _publish_info(ros, _info(simplified))
+    state_pub, ind_pub = publisher(ros, T.FLOOR_STATE), publisher(ros, T.FLOOR_INDUCTION)
+    sub = subscription(ros, T.ASSIGNMENT, lambda m: answers.append(T.step_day(T.parse_table(m))))
+    mapper = _mapper("default", tmp_path)
+    try:
+        mapper.wait_ready(60)
+        _wait(lambda: min(state_pub.get_subscription_count(), ind_pub.get_subscription_count(),
+                          sub.get_publisher_count()) >= 1, 30, "the mapper's endpoints")
+        obs = simplified.floor().reset(0, 1)
+        state_pub.publish(T.state_msg(obs, 0))
+        _wait(lambda: len(answers) >= 1, 30, "the answer to day 0's first state")
+        for msg in (_induction(0, 0, 19), _induction(1, 0, 19), _induction(4, 1, 20), _induction(3, 0, 20)):
+            ind_pub.publish(msg)  # the floor has 20 destinations; day 1 heard from step 4; day 0 after day 1
+        time.sleep(0.5)
+        state_pub.publish(T.state_msg(obs, 1))
+        _wait(lambda: len(answers) >= 2, 30, "the answer to day 1's state")
+        alive = mapper.returncode is None
+    finally:
+        code = mapper.stop()
+        for ent in (info_pub, state_pub, ind_pub):
+            ros.destroy_publisher(ent)
+        ros.destroy_subscription(sub)
+    out = mapper.output()
+    assert alive and answers == [(0, 0), (0, 1)], out
+    assert out.count("counts are shaped (19,)") == 1 and "day 0: shift monitor: step 0: counts are shaped" in out
+    assert "day 1: shift monitor: got step 4, expected 0: the day starts mid-way" in out
+    assert "day 1: ignoring floor/induction of day 0 (step 3): day 1 is being served" in out
+    assert out.count("[mapper_node]: day ") == 3 and "Traceback" not in out and code == 0, out  # one warning each

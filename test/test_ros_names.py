@@ -217,7 +217,7 @@ def test_a_recorder_the_sim_waits_for_hears_the_day_from_its_first_message(tmp_p
     # every message of the day, under the default namespace's names that bags have always had
     assert counts == {"/clock": steps + 1, "/floor/info": 1, "/floor/state": steps, "/floor/induction": steps,
                       "/floor/outcome": steps, "/floor/day_metrics": 1, "/chute_assignment": steps,
-                      "/mapper/latency": steps, "/mapper/info": 1}
+                      "/mapper/latency": steps, "/mapper/info": 1, "/mapper/shift": steps, "/mapper/day_report": 1}
 
 
 def test_the_launcher_shows_node_warnings_on_its_console(tmp_path):

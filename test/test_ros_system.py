@@ -111,7 +111,8 @@ def test_the_bag_opens_in_rosbags_with_the_published_counts(lockstep_run):
     bag = run_dir / "bag"
     steps = 132
     want = {"/floor/state": steps, "/chute_assignment": steps, "/floor/induction": steps, "/floor/outcome": steps,
-            "/mapper/latency": steps, "/clock": steps + 1, "/floor/day_metrics": 1, "/floor/info": 1, "/mapper/info": 1}
+            "/mapper/latency": steps, "/clock": steps + 1, "/floor/day_metrics": 1, "/floor/info": 1, "/mapper/info": 1,
+            "/mapper/shift": steps, "/mapper/day_report": 1}
     with AnyReader([bag]) as reader:  # an independent reader, decoding from the definitions in the bag
         counts = {c.topic: c.msgcount for c in reader.connections}
         decoded = 0
@@ -122,6 +123,20 @@ def test_the_bag_opens_in_rosbags_with_the_published_counts(lockstep_run):
     assert decoded == sum(want.values())
     meta = (bag / "metadata.yaml").read_text()
     assert "version: 9" in meta and "storage_identifier: mcap" in meta and "type_description_hash: RIHS01_" in meta
+
+
+def test_the_in_set_day_is_monitored_and_never_handed_to_the_guard(lockstep_run):
+    """Group 21, seed 3: an in-set day its monitor does not flag (statistic at most 1.9, threshold 3.57, checked in
+    process), so the guarded mapper (its default guard) is the model all day, as the equality test above needs."""
+    from chute_mapper.bag.recorded import read_days
+
+    _, run_dir = lockstep_run
+    (day,) = read_days(run_dir / "bag")
+    r = day.mapper_report
+    assert day.guard_switches == 0 and r["monitor"] == "on" and r["guard"] == "tuned_reactive"
+    assert r["flagged_at"] is None and r["guard_decisions"] == 0 and r["complete"] and r["steps_observed"] == 132
+    assert sorted(day.shift) == list(range(132))
+    assert all(int(t["flagged_since"][0]) == -1 and t["guarded"][0] == 0 for t in day.shift.values())
 
 
 def test_bag_log_times_are_simulated_time(lockstep_run):

@@ -178,3 +178,28 @@ def test_the_date_of_each_day_in_floor_info_is_the_one_the_sim_simulates(simplif
         info, _ = src.start(large_scale.floor(), d)
         assert day_date(sim, d) == info.date
     assert day_date(sim, 2) is None and day_date({}, 0) is None and day_date({"start_date": "x"}, 0) is None
+
+
+def test_an_induction_override_draws_each_day_from_a_year_5_distribution_as_the_evaluator_does(large_scale, simplified):
+    from sim_node.floor import Floor
+    from sim_node.induction import GroupSet
+    from sim_node.seeds import day_seed
+
+    y5 = large_scale.history.out_of_set_distributions()[1]
+    src = DaySource(large_scale, "group", 1, seed=4, start_date="2025-01-06", induction=y5.name)
+    floor = src.floor()
+    info, _ = src.start(floor, 2)
+    assert (info.group, info.label) == (-1, "Y5 w14-26")
+    # the day `evaluate --out-of-set` draws for seed 4, day 2: a floor whose only group is the distribution
+    local = Floor(large_scale.config.floor, GroupSet([y5]))
+    local.reset(day_seed(4, 2), 0)
+    zeros = np.zeros(large_scale.config.floor.n_destinations, dtype=np.int64)
+    for _ in range(5):
+        assert np.array_equal(floor.step(zeros).arrivals, local.step(zeros).arrivals)
+    with pytest.raises(ConfigError, match="induction = 'Y6': must be empty .* or one of Y5 w01-13, Y5 w14-26"):
+        DaySource(large_scale, "group", 1, 0, "2025-01-06", induction="Y6")
+    with pytest.raises(ConfigError, match="has no history"):
+        DaySource(simplified, "group", 1, 0, "2025-01-06", induction="Y5 w01-13")
+    dates = [large_scale.history.days[0].date.isoformat()]
+    with pytest.raises(ConfigError, match="needs source group"):
+        DaySource(large_scale, "history", 1, 0, "2025-01-06", dates, induction="Y5 w01-13")

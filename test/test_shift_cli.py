@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from chute_mapper.cli import _recorded_days_against_default, main
-from chute_mapper.learning.model_io import resolve_model
+from chute_mapper.learning.model_io import read_manifest, resolve_model
 from chute_mapper.learning.monitor_io import CALIBRATION_FILE, GROUPS_FILE, model_groups
 from test_topics_and_offline import record_days
 
@@ -66,11 +66,24 @@ def test_shift_on_the_demo_bag_prints_the_day_and_writes_a_png(tmp_path, capsys)
     png = tmp_path / "out" / "demo.png"
     assert main(["shift", str(ROOT / "bags" / "demo"), "--png", str(png)]) == 0
     text = capsys.readouterr().out
-    assert "1 recorded day(s); shift monitor of drmarl-cb" in text
+    shipped = read_manifest(resolve_model("default", "large_scale")).name  # whichever model is shipped now
+    assert f"1 recorded day(s); shift monitor of {shipped}" in text
     assert "day 0 (2025-01-06, group 21): not flagged" in text
     rows = [line for line in text.splitlines() if line.strip()[:5].rstrip().endswith(":00")]
     assert len(rows) == 11 and "Y4 w43-52" in rows[-1]  # every hour of the 11-hour day, the day's group on top
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_demo_bag_holds_the_mappers_live_monitor_and_shift_prints_it_next_to_its_own(capsys):
+    from chute_mapper.bag.recorded import read_days
+
+    (day,) = read_days(ROOT / "bags" / "demo")
+    assert sorted(day.shift) == list(range(132)) and day.guard_switches == 0
+    assert main(["shift", str(ROOT / "bags" / "demo")]) == 0
+    text = capsys.readouterr().out
+    assert "recorded by the mapper: guard tuned_reactive, not flagged; 0 switch(es), 0 of 132 decisions by" in text
+    rows = [line.split() for line in text.splitlines() if line.strip()[:5].rstrip().endswith(":00")]
+    assert len(rows) == 11 and all(r[2] == r[3] for r in rows)  # the mapper's live statistic is the one run here
 
 
 def test_shift_names_a_bad_bag(tmp_path, capsys):

@@ -12,13 +12,21 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.parametrize("name", ["simplified", "large_scale"])
-def test_the_default_models_are_drmarl_with_q_cb_and_fit_their_floor(request, name):
+def test_the_default_models_are_drmarl_fit_their_floor_and_say_how_they_were_chosen(request, name):
     sc = request.getfixturevalue(name)
     m = load_model(resolve_model("default", name), sc.config.floor)
     mf = m.manifest
-    assert mf.kind == "vdn" and mf.algo == "drmarl" and mf.group_selection == "cb"
+    assert mf.kind == "vdn" and mf.algo == "drmarl" and mf.group_selection in ("cb", "exhaustive")
     assert mf.scenario_digest == sc.config.digest()
-    assert mf.extra["shipped"]["reproduce"].startswith("chute-mapper train --algo drmarl --group-selection cb")
+    shipped = mf.extra["shipped"]
+    if "selection" in shipped:  # chosen by the shipping rule among candidates on validation days
+        rows = shipped["selection"]["candidates"]
+        chosen = next(r for r in rows if r["path"] == shipped["copied_from"])
+        pool = [r for r in rows if r["beats_tuned_reactive"]] or rows
+        assert (chosen["worst"], chosen["mean"]) == min((r["worst"], r["mean"]) for r in pool)
+        assert "chute_mapper.reports.levers" in shipped["reproduce"]
+    else:
+        assert shipped["reproduce"].startswith("chute-mapper train --algo drmarl --group-selection cb")
     assert mf.evaluation["mean_recirculation_rate"] > 0
     assert (resolve_model("default", name) / "weights.safetensors").stat().st_size < 200_000
 

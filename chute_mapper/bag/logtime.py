@@ -3,12 +3,12 @@
 The rule (docs/topics.md, "Time"):
 
 * a per-step table (``floor/state``, ``chute_assignment``, ``floor/induction``, ``floor/outcome``,
-  ``mapper/latency``) is logged at the start of its step: ``step_time_ns(date of its day, step, step_minutes)``,
-  the time ``/clock`` showed when the sim published that step's state. The tables carry their (day, step); the
-  date of day ``d`` and ``step_minutes`` come from ``floor/info`` (``sim_node.topics.day_date``). So an answer is
-  never logged after the outcome that applied it, however late the recorder hears it;
-* ``/clock`` is logged at the time it carries; ``floor/day_metrics`` at its header stamp (the end of the day, or
-  the last step that ran for an aborted day);
+  ``mapper/latency``, ``mapper/shift``) is logged at the start of its step: ``step_time_ns(date of its day, step,
+  step_minutes)``, the time ``/clock`` showed when the sim published that step's state. The tables carry their
+  (day, step); the date of day ``d`` and ``step_minutes`` come from ``floor/info`` (``sim_node.topics.day_date``).
+  So an answer is never logged after the outcome that applied it, however late the recorder hears it;
+* ``/clock`` is logged at the time it carries; ``floor/day_metrics`` and ``mapper/day_report`` at their header
+  stamp (the end of the day, or of the last step that ran for an aborted day);
 * anything else (``floor/info``, ``mapper/info``), and a table whose time is unknown (no usable ``floor/info``,
   a malformed table), at the latest ``/clock`` heard.
 
@@ -23,7 +23,7 @@ from typing import Any
 
 from sim_node import topics as T
 
-STEP_TABLES = (T.FLOOR_STATE, T.ASSIGNMENT, T.FLOOR_INDUCTION, T.FLOOR_OUTCOME, T.MAPPER_LATENCY)
+STEP_TABLES = (T.FLOOR_STATE, T.ASSIGNMENT, T.FLOOR_INDUCTION, T.FLOOR_OUTCOME, T.MAPPER_LATENCY, T.MAPPER_SHIFT)
 
 
 class LogClock:
@@ -54,7 +54,7 @@ class LogClock:
         """The log time of ``msg`` (on contract topic ``topic``), or None while it cannot be known yet."""
         if topic == T.CLOCK:
             return T.clock_ns(msg)
-        if topic == T.DAY_METRICS:
+        if topic in T.DAY_TOPICS:
             stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
             if stamp > 0:
                 return stamp

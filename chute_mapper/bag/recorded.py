@@ -1,7 +1,9 @@
 """Recorded days: what a bag says about each simulated day, read without ROS.
 
 A day is complete when the bag holds its floor info, one induction and one outcome table for every step,
-and its day metrics; states and assignments are read when present. This is what closed-loop replay and
+and its day metrics; states and assignments are read when present, and so are the mapper's shift monitor readings
+(``mapper/shift``) and its day report (``mapper/day_report``: the guard's switches that day), which bags recorded
+before issue 11 lack. This is what closed-loop replay and
 offline training work from.
 """
 
@@ -23,7 +25,7 @@ from sim_node.config import ScenarioConfig
 def bag_qos(topic: str) -> dict:
     """A contract topic's QoS (sim_node.topics.qos) in rosbag2's metadata layout."""
     if topic in T.LATCHED:
-        return qos_profile(durability="transient_local", depth=100 if topic == T.DAY_METRICS else 1)
+        return qos_profile(durability="transient_local", depth=100 if topic in T.DAY_TOPICS else 1)
     return qos_profile(depth=T.STEP_DEPTH)
 
 
@@ -42,6 +44,13 @@ class RecordedDay:
     states: dict[int, dict[str, np.ndarray]] = field(default_factory=dict)  # step -> state table
     assignments: dict[int, np.ndarray] = field(default_factory=dict)  # step -> mapper's new chutes
     metrics: dict[str, Any] = field(default_factory=dict)
+    shift: dict[int, dict[str, np.ndarray]] = field(default_factory=dict)  # step -> the mapper's mapper/shift table
+    mapper_report: dict[str, Any] | None = None  # the mapper's mapper/day_report (None: not recorded)
+
+    @property
+    def guard_switches(self) -> int | None:
+        """Times the mapper's guard took over that day (None: the bag has no mapper day report)."""
+        return None if self.mapper_report is None else int(self.mapper_report.get("switches") or 0)
 
 
 def read_days(bag: str | Path) -> list[RecordedDay]:
@@ -53,15 +62,18 @@ def read_days(bag: str | Path) -> list[RecordedDay]:
     states: dict[int, dict[int, dict]] = defaultdict(dict)
     assign: dict[int, dict[int, np.ndarray]] = defaultdict(dict)
     metrics: dict[int, dict] = {}
+    shift: dict[int, dict[int, dict]] = defaultdict(dict)
+    reports: dict[int, dict] = {}
     try:
-        wanted = [T.FLOOR_INFO, T.FLOOR_INDUCTION, T.FLOOR_OUTCOME, T.FLOOR_STATE, T.ASSIGNMENT, T.DAY_METRICS]
+        wanted = [T.FLOOR_INFO, T.FLOOR_INDUCTION, T.FLOOR_OUTCOME, T.FLOOR_STATE, T.ASSIGNMENT, T.DAY_METRICS,
+                  T.MAPPER_SHIFT, T.MAPPER_DAY_REPORT]
         for topic, _, _, msg in messages(bag, wanted):
             if topic == T.FLOOR_INFO:
                 info = info or T.parse_floor_info(msg.data)
                 continue
-            if topic == T.DAY_METRICS:
-                m = T.parse_day_metrics(msg)
-                metrics[int(m["day"])] = m
+            if topic in T.DAY_TOPICS:
+                m = T.parse_day_metrics(msg) if topic == T.DAY_METRICS else T.parse_mapper_day_report(msg)
+                (metrics if topic == T.DAY_METRICS else reports)[int(m["day"])] = m
                 continue
             table = T.parse_table(msg)
             step, day = T.step_day(table)
@@ -71,6 +83,8 @@ def read_days(bag: str | Path) -> list[RecordedDay]:
                 outcome[day][step] = table
             elif topic == T.FLOOR_STATE:
                 states[day][step] = table
+            elif topic == T.MAPPER_SHIFT:
+                shift[day][step] = table
             else:
                 assign[day][step] = table["new_chutes"]
     except T.TopicError as exc:
@@ -97,6 +111,7 @@ def read_days(bag: str | Path) -> list[RecordedDay]:
             recirculated=np.stack([out[t]["recirculated"] for t in range(n_steps)]).astype(np.int64),
             released=np.stack([out[t]["released"] for t in range(n_steps)]).astype(bool),
             states=dict(states.get(day, {})), assignments=dict(assign.get(day, {})), metrics=m,
+            shift=dict(shift.get(day, {})), mapper_report=reports.get(day),
         ))
     if not days:
         raise BagError(f"{bag}: no complete recorded day (each needs all {n_steps} steps and its day metrics)")

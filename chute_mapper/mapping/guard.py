@@ -11,8 +11,9 @@
 * ``guard`` None (``off``): the monitor runs and reports, ``inner`` decides all day.
 
 Bad input to the monitor (an induction table of the wrong size, a day that starts mid-way, ...) does not stop
-the mapper: the policy warns once (``warn``, default ``warnings.warn`` with ``ShiftWarning``), keeps ``inner``
-for the rest of that day and notes the error in the day's report; the next day the monitor starts afresh.
+the mapper: the policy warns once (``warn``, default ``warnings.warn`` with ``ShiftWarning``; with ``warn_each_day``
+once per day, as the ROS mapper does), keeps ``inner`` for the rest of that day and notes the error in the day's
+report; the next day the monitor starts afresh.
 """
 
 from __future__ import annotations
@@ -48,12 +49,14 @@ class Switch:
 
 class GuardedPolicy(Policy):
     def __init__(self, inner: Policy, monitor: ShiftMonitor, guard: Policy | None, name: str | None = None,
-                 warn: Callable[[str], None] | None = None, on_switch: Callable[[Switch], None] | None = None):
+                 warn: Callable[[str], None] | None = None, on_switch: Callable[[Switch], None] | None = None,
+                 warn_each_day: bool = False):
         self.inner, self.monitor, self.guard = inner, monitor, guard
         self.name = name or (f"{inner.name} + guard ({guard.name})" if guard is not None
                              else f"{inner.name} (monitored)")
         self._warn = warn or (lambda msg: warnings.warn(msg, ShiftWarning, stacklevel=3))
         self.on_switch = on_switch
+        self.warn_each_day = warn_each_day
         self.warned = False
         self._day_reset()
 
@@ -74,6 +77,8 @@ class GuardedPolicy(Policy):
             self.guard.reset(seed, group=group)
         self.monitor.reset()
         self._day_reset()
+        if self.warn_each_day:
+            self.warned = False
 
     def act(self, obs: FloorObservation) -> np.ndarray:
         return self.active.act(obs)
@@ -100,8 +105,9 @@ class GuardedPolicy(Policy):
         self.monitor_error = why
         if not self.warned:
             self.warned = True
+            later = "" if self.warn_each_day else "; further monitor errors go to the day report only"
             self._warn(f"{why}; {self.name} keeps {self.active.name} for the rest of the day (the monitor starts "
-                       "again the next day; further monitor errors go to the day report only)")
+                       f"again the next day{later})")
 
     def day_report(self) -> dict:
         """The day's guard record: flag and switch steps (None: none), switches (0 or 1), the largest statistic,

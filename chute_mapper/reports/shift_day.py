@@ -4,13 +4,18 @@ For each complete recorded day (bag.recorded.read_days: its per-step arrivals) t
 the shipped model of the recorded floor) is run from the day's first step; the command prints the top groups'
 weights and the statistic against its threshold through the day, and when the flag was raised, and draws a PNG
 per day: the weights as a stacked area over the day, and the statistic against its threshold.
+
+A bag recorded with the guarded mapper (issue 11) also holds what the mapper's own monitor said live: its readings
+(``mapper/shift``) and its day report (``mapper/day_report``: monitor on or off, guard, flag, switches). Those are
+printed next to the monitor run here (a ``live`` column, and a line per day), so the two can be compared.
 """
 
 from __future__ import annotations
 
 import datetime as dt
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -32,6 +37,8 @@ class DayTrace:
     date: dt.date
     group: int | None  # 1-based, as the simulator reported it
     readings: list[ShiftReading]
+    live: dict[int, dict[str, np.ndarray]] = field(default_factory=dict)  # step -> the mapper's recorded reading
+    mapper_report: dict[str, Any] | None = None  # the mapper's recorded day report
 
     @property
     def flagged_at(self) -> int | None:
@@ -54,7 +61,7 @@ def trace_bag(bag: str | Path, model: str = "default") -> BagTrace:
     scenario = days[0].scenario
     path = resolve_model(model, scenario.name)
     monitor = load_monitor(path, scenario.floor)
-    traces = [DayTrace(d.day, d.date, d.group, monitor.run_day(d.arrivals)) for d in days]
+    traces = [DayTrace(d.day, d.date, d.group, monitor.run_day(d.arrivals), d.shift, d.mapper_report) for d in days]
     return BagTrace(Path(bag), path, read_manifest(path).name, scenario.floor.step_minutes, monitor, traces)
 
 
@@ -64,19 +71,42 @@ def clock(step: int, step_minutes: float) -> str:
     return f"{minutes // 60}:{minutes % 60:02d}"
 
 
+def mapper_line(day: DayTrace, step_minutes: float) -> str | None:
+    """What the mapper recorded about the day (its day report), or None when the bag has no mapper day report."""
+    r = day.mapper_report
+    if r is None:
+        return None
+    if r.get("monitor") != "on":
+        return f"  recorded by the mapper: shift monitor off ({r.get('monitor_error')}), guard {r.get('guard')}"
+    f, g = r.get("flagged_at"), r.get("guard_from")
+    flag = f"flagged at step {f} ({clock(f, step_minutes)})" if f is not None else "not flagged"
+    took = f", {r.get('guard')} mapped from step {g}" if g is not None else ""
+    stopped = f"; its monitor stopped: {r['monitor_error']}" if r.get("monitor_error") else ""
+    return (f"  recorded by the mapper: guard {r.get('guard')}, {flag}{took}; {r.get('switches')} switch(es), "
+            f"{r.get('guard_decisions')} of {r.get('decisions')} decisions by the guard{stopped}")
+
+
 def day_lines(trace: BagTrace, day: DayTrace, every_hours: float = 1.0) -> list[str]:
-    """The day's summary line and a row per ``every_hours``: top groups' weights and the statistic."""
+    """The day's summary line and a row per ``every_hours``: top groups' weights and the statistic (and the
+    statistic the mapper recorded live at that step, when the bag has it)."""
     sm = trace.step_minutes
     group = f", group {day.group}" if day.group is not None else ""
     f = day.flagged_at
     flag = f"flagged at step {f} ({clock(f, sm)} into the day)" if f is not None else "not flagged"
-    lines = [f"day {day.day} ({day.date}{group}): {flag}",
-             f"  {'time':>5s} {'step':>4s} {'statistic':>9s} {'threshold':>9s} {'out':>3s}  top groups (weight)"]
+    live = " live" if day.live else ""
+    lines = [f"day {day.day} ({day.date}{group}): {flag}"]
+    mapper = mapper_line(day, sm)
+    if mapper:
+        lines.append(mapper)
+    lines.append(f"  {'time':>5s} {'step':>4s} {'statistic':>9s}{'  live' if live else ''} {'threshold':>9s} "
+                 f"{'out':>3s}  top groups (weight)")
     every = max(1, int(round(every_hours * 60 / sm)))
     shown = [r for r in day.readings if (r.step + 1) % every == 0 or r.step == len(day.readings) - 1]
     for r in shown:
         tops = ", ".join(f"{label} {w:.2f}" for _, label, w in r.top_groups)
-        lines.append(f"  {clock(r.step, sm):>5s} {r.step:>4d} {r.statistic:>9.2f} {r.threshold:>9.2f} "
+        rec = day.live.get(r.step)
+        rec_stat = (f" {float(rec['statistic'][0]):>5.2f}" if rec is not None else f" {'-':>5s}") if live else ""
+        lines.append(f"  {clock(r.step, sm):>5s} {r.step:>4d} {r.statistic:>9.2f}{rec_stat} {r.threshold:>9.2f} "
                      f"{'yes' if r.out_of_set else 'no':>3s}  {tops}")
     return lines
 

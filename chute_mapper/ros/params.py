@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from chute_mapper.mapping.allocation import SOLVERS
+from chute_mapper.mapping.guard import GUARDS
 from sim_node import topics as T
 from sim_node.params import Param, at_least, directory_path, one_of
 
@@ -34,6 +35,9 @@ MAPPER_PARAMS: dict[str, Param] = {
     "model": Param(SHIPPED_MODEL, "model directory, or default: the shipped model of the floor's scenario",
                    check=model_spec),
     "solver": Param("dp", "integer program solver: dp or ortools", check=one_of(*SOLVERS)),
+    "guard": Param("tuned_reactive", "the rule that maps the rest of a day the model's shift monitor flags as outside "
+                   "its training set: off (monitor and report only), reactive or tuned_reactive (reactive where the "
+                   "scenario has no tuned knobs)", check=one_of(*GUARDS)),
     "torch_threads": Param(1, "threads of the Q' forward pass; takes effect at once", read_only=False,
                            check=at_least(1), constraints=">= 1"),
 }
