@@ -16,7 +16,7 @@ export FASTRTPS_DEFAULT_PROFILES_FILE := $(CURDIR)/chute_mapper/config/fastdds_l
 export FASTDDS_DEFAULT_PROFILES_FILE := $(CURDIR)/chute_mapper/config/fastdds_localhost.xml
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: demo test test-fast lint bench venv report ablation models bags clean
+.PHONY: demo test test-fast lint bench venv report ablation levers models bags clean
 
 venv: $(STAMP)
 
@@ -49,12 +49,17 @@ bench: $(STAMP)
 	$(PY) bench/training.py
 	$(PY) bench/ros_latency.py
 	$(PY) bench/sweep.py
+	$(PY) bench/shift_monitor.py
 
 # docs/results.md and its plots: trains every method (hours; finished runs under runs/report are reused)
 # the training runs are Ray tasks on a local cluster, started inside a private network namespace (loopback only)
 # where this machine allows one (launch_scripts/private_netns.py says which); RAY_ADDRESS=HOST:PORT joins a cluster
 report: $(STAMP)
 	$(PY) launch_scripts/private_netns.py -- $(PY) -m chute_mapper.reports.results --runs runs/report --out docs
+
+# docs/learning_ablation.md's "Issue 10's levers" section (about an hour on 2 cores; finished runs are reused)
+levers: $(STAMP)
+	$(PY) launch_scripts/private_netns.py -- $(PY) -m chute_mapper.reports.levers --runs runs/levers --out docs
 
 ablation: $(STAMP)
 	$(PY) launch_scripts/private_netns.py -- $(PY) -m chute_mapper.reports.ablation --runs runs/ablation --out docs
