@@ -65,8 +65,11 @@ ablation: $(STAMP)
 	$(PY) launch_scripts/private_netns.py -- $(PY) -m chute_mapper.reports.ablation --runs runs/ablation --out docs
 
 # copy the report's DRMARL (Q_CB) models into the package (what the mapper serves as 'default')
+# simplified: the report's DRMARL (Q_CB); large_scale: the shipping rule over the levers' runs (validation days only)
 models: $(STAMP)
-	$(PY) -m chute_mapper.reports.ship_models --runs runs/report
+	$(PY) -m chute_mapper.reports.ship_models --runs runs/report --scenario simplified
+	$(PY) -m chute_mapper.reports.ship_models --scenario large_scale --choose runs/levers/*/seed* \
+		--reproduce "$(PY) launch_scripts/private_netns.py -- $(PY) -m chute_mapper.reports.levers --runs runs/levers --out docs"
 
 # the shipped recordings: two synthetic-history days of each of the 21 groups, and one demo run
 bags: $(STAMP)
