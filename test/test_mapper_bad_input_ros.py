@@ -5,7 +5,6 @@ ends it with status 3 and one error naming the problem."""
 from __future__ import annotations
 
 import shutil
-import threading
 import time
 
 import numpy as np
@@ -15,6 +14,7 @@ from safetensors.torch import load_file, save_file
 
 from conftest import DOMAIN
 from launch_scripts.processes import NodeProcess, ros_env
+from ros_helpers import spun_node, wait_until
 from sim_node import topics as T
 from sim_node.floor import FEATURE_NAMES
 from sim_node.node_runtime import publisher, subscription
@@ -25,36 +25,10 @@ pytestmark = pytest.mark.ros
 @pytest.fixture(scope="module")
 def ros():
     """An rclpy node of the test process, spun in a background thread."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    rclpy.init()
-    node = rclpy.create_node("test_bad_input")
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    stop = threading.Event()
-
-    def spin():
-        while not stop.is_set():
-            ex.spin_once(timeout_sec=0.05)
-
-    th = threading.Thread(target=spin, daemon=True)
-    th.start()
-    yield node
-    stop.set()
-    th.join(2)
-    ex.remove_node(node)
-    node.destroy_node()
-    rclpy.try_shutdown()
+    with spun_node("test_bad_input") as node:
+        yield node
 
 
-def _wait(cond, timeout, what):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.02)
-    raise TimeoutError(f"timed out after {timeout} s waiting for {what}")
 
 
 def _info(scenario) -> dict:
@@ -82,14 +56,14 @@ def test_a_bad_floor_state_is_refused_and_counted_and_the_mapper_keeps_serving(r
     mapper = _mapper("default", tmp_path)
     try:
         mapper.wait_ready(60)
-        _wait(lambda: state_pub.get_subscription_count() >= 1 and sub.get_publisher_count() >= 1, 30,
+        wait_until(lambda: state_pub.get_subscription_count() >= 1 and sub.get_publisher_count() >= 1, 30,
               "the mapper's endpoints")
         obs = simplified.floor().reset(0, 1)
         bad = T.parse_table(T.state_msg(obs, 0), T.STATE_FIELDS)
         bad["chutes_available"] = np.full(20, -5, dtype=np.int32)
         state_pub.publish(T.table_msg(T.STATE_FIELDS, bad, 20))  # was: AllocationError, the mapper died
         state_pub.publish(T.state_msg(obs, 1))
-        _wait(lambda: len(answers) >= 1, 30, "the answer to the good state")
+        wait_until(lambda: len(answers) >= 1, 30, "the answer to the good state")
         time.sleep(0.5)  # an answer to the bad state would have come by now
         alive = mapper.returncode is None
     finally:
@@ -145,16 +119,16 @@ def test_bad_induction_is_warned_about_once_a_day_and_the_mapper_keeps_serving(r
     mapper = _mapper("default", tmp_path)
     try:
         mapper.wait_ready(60)
-        _wait(lambda: min(state_pub.get_subscription_count(), ind_pub.get_subscription_count(),
+        wait_until(lambda: min(state_pub.get_subscription_count(), ind_pub.get_subscription_count(),
                           sub.get_publisher_count()) >= 1, 30, "the mapper's endpoints")
         obs = simplified.floor().reset(0, 1)
         state_pub.publish(T.state_msg(obs, 0))
-        _wait(lambda: len(answers) >= 1, 30, "the answer to day 0's first state")
+        wait_until(lambda: len(answers) >= 1, 30, "the answer to day 0's first state")
         for msg in (_induction(0, 0, 19), _induction(1, 0, 19), _induction(4, 1, 20), _induction(3, 0, 20)):
             ind_pub.publish(msg)  # the floor has 20 destinations; day 1 heard from step 4; day 0 after day 1
         time.sleep(0.5)
         state_pub.publish(T.state_msg(obs, 1))
-        _wait(lambda: len(answers) >= 2, 30, "the answer to day 1's state")
+        wait_until(lambda: len(answers) >= 2, 30, "the answer to day 1's state")
         alive = mapper.returncode is None
     finally:
         code = mapper.stop()

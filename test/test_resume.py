@@ -8,37 +8,15 @@ import pytest
 from chute_mapper.cli import main
 from chute_mapper.learning.model_io import read_manifest
 from chute_mapper.learning.training.config import default_train_config
-from chute_mapper.learning.training.groups import RandomGroups
-from chute_mapper.learning.training.loop import train_vdn
 from chute_mapper.learning.training.resume import CHECKPOINT, save_checkpoint
 from chute_mapper.learning.training.train import TrainJob, run_job
 from sim_node.config import ConfigError
+from training_helpers import Stop, resumable_run
 
 
 def _cfg(**kw):
     base = dict(episodes=6, learning_starts=20, eval_every=2, checkpoint_every=2, select="worst", buffer_size=500)
     return default_train_config("simplified").with_overrides(**{**base, **kw})
-
-
-class Stop(Exception):
-    pass
-
-
-def _run(scenario, cfg, run_dir, stop_at=None):
-    selector = RandomGroups(len(scenario.groups), seed=[7, 5])
-    if stop_at is not None:
-        calls = {"n": 0}
-        original = selector.episode_group
-
-        def episode_group(rng, n):
-            if calls["n"] == stop_at:
-                raise Stop
-            calls["n"] += 1
-            return original(rng, n)
-
-        selector.episode_group = episode_group
-    return train_vdn(scenario, cfg, selector, 7, eval_groups=[0, 4, 8], curves_csv=run_dir / "curves.csv",
-                     progress=False, run_dir=run_dir)
 
 
 def _weights(net):
@@ -52,11 +30,11 @@ def _curves(path):
 
 def test_a_stopped_run_resumes_to_the_same_model_and_curves(tmp_path, simplified):
     cfg = _cfg()
-    whole = _run(simplified, cfg, tmp_path / "whole")
+    whole = resumable_run(simplified, cfg, tmp_path / "whole")
     with pytest.raises(Stop):
-        _run(simplified, cfg, tmp_path / "parts", stop_at=5)  # stops in episode 6, after the checkpoint at 4
+        resumable_run(simplified, cfg, tmp_path / "parts", stop_at=5)  # stops in episode 6, after the checkpoint at 4
     assert (tmp_path / "parts" / CHECKPOINT / "state.safetensors").is_file()
-    resumed = _run(simplified, cfg, tmp_path / "parts")
+    resumed = resumable_run(simplified, cfg, tmp_path / "parts")
     assert _weights(resumed.net) == _weights(whole.net)
     assert resumed.selected_episode == whole.selected_episode and resumed.updates == whole.updates > 0
     assert resumed.env_steps == whole.env_steps
@@ -65,14 +43,14 @@ def test_a_stopped_run_resumes_to_the_same_model_and_curves(tmp_path, simplified
 
 def test_a_checkpoint_of_another_run_is_refused(tmp_path, simplified):
     with pytest.raises(Stop):
-        _run(simplified, _cfg(), tmp_path, stop_at=3)
+        resumable_run(simplified, _cfg(), tmp_path, stop_at=3)
     with pytest.raises(ConfigError, match="another training run"):
-        _run(simplified, _cfg(lr=1e-2), tmp_path)
+        resumable_run(simplified, _cfg(lr=1e-2), tmp_path)
 
 
 def test_a_kill_while_writing_leaves_the_previous_checkpoint(tmp_path, simplified, monkeypatch):
     with pytest.raises(Stop):
-        _run(simplified, _cfg(), tmp_path, stop_at=3)  # checkpoint after episode 2
+        resumable_run(simplified, _cfg(), tmp_path, stop_at=3)  # checkpoint after episode 2
     before = (tmp_path / CHECKPOINT / "state.json").read_text()
 
     def dies(*args, **kw):
@@ -80,7 +58,7 @@ def test_a_kill_while_writing_leaves_the_previous_checkpoint(tmp_path, simplifie
 
     monkeypatch.setattr("chute_mapper.learning.training.resume.save_file", dies)
     with pytest.raises(Stop):
-        _run(simplified, _cfg(), tmp_path)  # the next checkpoint (after episode 4) dies while writing
+        resumable_run(simplified, _cfg(), tmp_path)  # the next checkpoint (after episode 4) dies while writing
     assert (tmp_path / CHECKPOINT / "state.json").read_text() == before
     assert save_checkpoint.__module__.endswith("resume")
 

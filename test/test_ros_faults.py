@@ -18,6 +18,7 @@ import pytest
 
 from conftest import DOMAIN, ROOT
 from launch_scripts.processes import NodeProcess, find_executable, ros_env
+from ros_helpers import spun_node, wait_until
 from sim_node import topics as T
 from sim_node.node_runtime import subscription
 
@@ -31,36 +32,10 @@ PROBE = "fault_probe"  # the test's own node: the sims below wait for it (wait_f
 @pytest.fixture(scope="module")
 def ros():
     """An rclpy node of the test process, spun in a background thread."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    rclpy.init()
-    node = rclpy.create_node(PROBE)
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    stop = threading.Event()
-
-    def spin():
-        while not stop.is_set():
-            ex.spin_once(timeout_sec=0.05)
-
-    th = threading.Thread(target=spin, daemon=True)
-    th.start()
-    yield node
-    stop.set()
-    th.join(2)
-    ex.remove_node(node)
-    node.destroy_node()
-    rclpy.try_shutdown()
+    with spun_node(PROBE) as node:
+        yield node
 
 
-def _wait(cond, timeout, what):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.02)
-    raise TimeoutError(f"timed out after {timeout} s waiting for {what}")
 
 
 class Launch:
@@ -82,7 +57,7 @@ class Launch:
 
     def pids(self, timeout=180) -> dict[str, int]:
         """The node pids, from the launcher's ``ready:`` line."""
-        _wait(lambda: any(line.startswith("ready:") for line in self.err) or self.proc.poll() is not None, timeout,
+        wait_until(lambda: any(line.startswith("ready:") for line in self.err) or self.proc.poll() is not None, timeout,
               "the launcher to be ready")
         line = next((x for x in self.err if x.startswith("ready:")), None)
         assert line is not None, "".join(self.err)
@@ -132,7 +107,7 @@ def test_a_mapper_killed_under_the_launcher_is_restarted_and_the_day_completes(r
                     "--step-period", "0.15", "--days", "1", "--respawn-delay", "0.5")
     try:
         pids = launch.pids()
-        _wait(lambda: len(outcomes) >= 20, 120, "20 steps")
+        wait_until(lambda: len(outcomes) >= 20, 120, "20 steps")
         os.kill(pids["mapper_node"], signal.SIGKILL)
         killed_at = len(outcomes)
         code, res, err = launch.finish()
@@ -167,7 +142,7 @@ def test_a_recorder_killed_under_the_launcher_writes_a_new_segment_and_the_old_o
                     "--no-mapper", "--days", "1", "--respawn-delay", "0.5")
     try:
         pids = launch.pids()
-        _wait(lambda: len(states) >= 40, 120, "40 steps")
+        wait_until(lambda: len(states) >= 40, 120, "40 steps")
         os.kill(pids["recorder"], signal.SIGKILL)
         killed_at = len(states)
         code, res, err = launch.finish()
@@ -255,10 +230,10 @@ def test_a_stopped_day_ends_its_bag_at_the_last_step_that_ran_and_says_it_was_ab
         "wait_for_subscribers": ["recorder", PROBE], "wait_for_subscribers_s": 60.0}, env, tmp_path)
     try:
         rec.wait_ready(90)
-        _wait(lambda: len(outcomes) >= 4, 90, "4 steps")
+        wait_until(lambda: len(outcomes) >= 4, 90, "4 steps")
         sim.proc.send_signal(signal.SIGINT)  # stop the day
         assert sim.proc.wait(30) == 0, sim.tail()
-        _wait(lambda: metrics, 10, "the aborted day's metrics")
+        wait_until(lambda: metrics, 10, "the aborted day's metrics")
     finally:
         sim.stop()
         assert rec.stop() == 0, rec.tail()
@@ -294,7 +269,7 @@ def test_in_a_recorded_lockstep_day_every_answer_is_logged_at_its_step_before_th
         rec.wait_ready(90)
         # the sim waits for the recorder on its own topics, but nothing waits for the recorder to match the mapper's
         # publishers (chute_assignment, mapper/latency): give them the time before the sim (and so the day) starts
-        _wait(lambda: ros.count_publishers(T.ASSIGNMENT) >= 1, 90, "the mapper's assignment publisher")
+        wait_until(lambda: ros.count_publishers(T.ASSIGNMENT) >= 1, 90, "the mapper's assignment publisher")
         time.sleep(2.0)
         sim = NodeProcess.node("sim", "sim_node", {
             "scenario": "large_scale", "days": 1, "exit_when_done": True, "wait_for_mapper_s": 120.0,

@@ -8,7 +8,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import threading
 import time
 
 import pytest
@@ -16,6 +15,7 @@ import yaml
 
 from conftest import DOMAIN, ROOT
 from launch_scripts.processes import NodeProcess, ros_env
+from ros_helpers import spun_node, wait_until
 from sim_node import topics as T
 from sim_node.node_runtime import subscription
 
@@ -27,36 +27,10 @@ LAUNCHER = ROOT / "launch_scripts" / "sim_and_mapper.py"
 @pytest.fixture(scope="module")
 def ros():
     """An rclpy node of the test process, spun in a background thread."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    rclpy.init()
-    node = rclpy.create_node("test_names")
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    stop = threading.Event()
-
-    def spin():
-        while not stop.is_set():
-            ex.spin_once(timeout_sec=0.05)
-
-    th = threading.Thread(target=spin, daemon=True)
-    th.start()
-    yield node
-    stop.set()
-    th.join(2)
-    ex.remove_node(node)
-    node.destroy_node()
-    rclpy.try_shutdown()
+    with spun_node("test_names") as node:
+        yield node
 
 
-def _wait(cond, timeout, what):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.02)
-    raise TimeoutError(f"timed out after {timeout} s waiting for {what}")
 
 
 def _params_file(tmp_path, node: str, params: dict):
@@ -70,7 +44,7 @@ def _call(ros, srv_type, service: str, request):
     try:
         assert client.wait_for_service(timeout_sec=30), f"no service {service}"
         fut = client.call_async(request)
-        _wait(fut.done, 30, service)
+        wait_until(fut.done, 30, service)
         return fut.result()
     finally:
         ros.destroy_client(client)
@@ -107,7 +81,7 @@ def test_nodes_are_named_after_their_executables_and_refuse_bad_parameters_with_
     try:
         for p in procs:
             p.wait_ready(90)
-        _wait(lambda: set(files) <= set(ros.get_node_names()), 30, "the three nodes on the graph")
+        wait_until(lambda: set(files) <= set(ros.get_node_names()), 30, "the three nodes on the graph")
         # each params file was keyed by the executable's name, and it applied
         assert _get(ros, "sim_node", "scenario", "wait_for_mapper_s") == ["simplified", 3.5]
         assert _get(ros, "mapper_node", "solver") == ["ortools"]
@@ -165,7 +139,7 @@ def test_two_namespaced_floors_share_one_domain_without_crosstalk(ros, tmp_path,
         procs.append(NodeProcess.node(f"mapper{ns[-1]}", "mapper_node", {"model": "default"}, env, tmp_path,
                                       namespace=ns))
     try:
-        _wait(lambda: all(metrics.values()), 150, "both floors to finish their day")
+        wait_until(lambda: all(metrics.values()), 150, "both floors to finish their day")
         topics = {name for name, _ in ros.get_topic_names_and_types()}
     finally:
         codes = [p.stop() for p in procs]

@@ -14,7 +14,6 @@ import ast
 import json
 import subprocess
 import sys
-import threading
 import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -24,6 +23,7 @@ import pytest
 
 from chute_mapper.ros.params import MAPPER_PARAMS, RECORDER_PARAMS
 from conftest import DOMAIN, ROOT
+from ros_helpers import spun_node
 from sim_node.config import load_yaml
 from sim_node.params import SIM_PARAMS, rejection
 
@@ -295,26 +295,8 @@ def test_package_xml_declares_the_test_tools_and_the_launch_packages():
 # ------------------------------------------------------------------------------------------ real nodes (ROS)
 @pytest.fixture
 def ros_client():
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    rclpy.init()
-    node = rclpy.create_node("test_ros_package")
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    stop = threading.Event()
-
-    def spin():
-        while not stop.is_set():
-            ex.spin_once(timeout_sec=0.05)
-
-    th = threading.Thread(target=spin, daemon=True)
-    th.start()
-    yield node
-    stop.set()
-    th.join(2)
-    node.destroy_node()
-    rclpy.try_shutdown()
+    with spun_node("test_ros_package") as node:
+        yield node
 
 
 def _get_parameters(node, target: str, names: list[str]) -> list:

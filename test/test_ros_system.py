@@ -14,6 +14,7 @@ import pytest
 
 from conftest import DOMAIN, ROOT
 from launch_scripts.processes import NodeProcess, ros_env
+from ros_helpers import spun_node, wait_until
 from sim_node.node_runtime import publisher, subscription
 
 pytestmark = pytest.mark.ros  # every test here starts real node processes talking over DDS
@@ -26,36 +27,10 @@ REPLAY = ROOT / "launch_scripts" / "replay.py"
 @pytest.fixture(scope="module")
 def ros():
     """An rclpy node of the test process, spun in a background thread."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    rclpy.init()
-    node = rclpy.create_node("test_listener")
-    ex = SingleThreadedExecutor()
-    ex.add_node(node)
-    stop = threading.Event()
-
-    def spin():
-        while not stop.is_set():
-            ex.spin_once(timeout_sec=0.05)
-
-    th = threading.Thread(target=spin, daemon=True)
-    th.start()
-    yield node
-    stop.set()
-    th.join(2)
-    ex.remove_node(node)
-    node.destroy_node()
-    rclpy.try_shutdown()
+    with spun_node("test_listener") as node:
+        yield node
 
 
-def _wait(cond, timeout, what):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.02)
-    raise TimeoutError(f"timed out after {timeout} s waiting for {what}")
 
 
 def _day_client(ros, ready, what):
@@ -66,7 +41,7 @@ def _day_client(ros, ready, what):
 
     client = ros.create_client(Trigger, T.START_DAY_SERVICE)
     assert client.wait_for_service(timeout_sec=30)
-    _wait(ready, 30, what)
+    wait_until(ready, 30, what)
     return client
 
 
@@ -74,7 +49,7 @@ def _start_day(client, what="start_day"):
     from std_srvs.srv import Trigger
 
     fut = client.call_async(Trigger.Request())
-    _wait(fut.done, 30, what)
+    wait_until(fut.done, 30, what)
     return fut.result()
 
 
@@ -204,13 +179,13 @@ def test_killing_the_mapper_mid_day_falls_back_and_a_restarted_mapper_is_used_ag
         mapper.wait_ready(60)
         client = _day_client(ros, lambda: ros.count_subscribers(T.FLOOR_STATE) >= 1, "the mapper to subscribe")
         assert _start_day(client).success
-        _wait(lambda: len(outcomes) >= 25, 60, "25 steps")
+        wait_until(lambda: len(outcomes) >= 25, 60, "25 steps")
         mapper.kill()  # SIGKILL, mid-day
         killed_at = len(outcomes)
-        _wait(lambda: len(outcomes) >= killed_at + 5, 30, "steps without a mapper")
+        wait_until(lambda: len(outcomes) >= killed_at + 5, 30, "steps without a mapper")
         mapper2 = _start("mapper2", "mapper_node", {"model": "default"}, env, tmp_path)
         mapper2.wait_ready(60)
-        _wait(lambda: len(metrics) >= 1, 120, "the end of the day")
+        wait_until(lambda: len(metrics) >= 1, 120, "the end of the day")
     finally:
         for p in (sim, mapper, mapper2):
             if p is not None:
@@ -250,10 +225,10 @@ def test_sigkill_of_the_recorder_loses_about_the_last_second_and_recover_repairs
         sim.wait_ready(60)
         client = _day_client(ros, lambda: ros.count_subscribers(T.FLOOR_STATE) >= 2, "the recorder to subscribe")
         _start_day(client)
-        _wait(lambda: len(states) >= 80, 60, "80 steps")
+        wait_until(lambda: len(states) >= 80, 60, "80 steps")
         rec.kill()  # SIGKILL: no chance to close the bag
         sent_before_kill = len(states)
-        _wait(lambda: len(metrics) >= 1, 60, "the end of the day")
+        wait_until(lambda: len(metrics) >= 1, 60, "the end of the day")
     finally:
         sim.stop()
         rec.stop()
@@ -282,7 +257,7 @@ def test_ctrl_c_stops_the_launcher_cleanly_and_leaves_a_valid_bag(tmp_path):
     reader = threading.Thread(target=lambda: lines.extend(launcher.stdout), daemon=True)
     reader.start()
     try:
-        _wait(lambda: any(line.startswith("ready:") for line in lines), 120, "the launcher to be ready")
+        wait_until(lambda: any(line.startswith("ready:") for line in lines), 120, "the launcher to be ready")
         time.sleep(2.0)  # about 40 of the day's 132 steps
         launcher.send_signal(signal.SIGINT)
         code = launcher.wait(60)
@@ -366,7 +341,7 @@ def test_the_sim_ignores_stale_duplicate_and_infeasible_answers(ros, tmp_path):
             ros, lambda: s1.get_publisher_count() >= 1 and pub.get_subscription_count() >= 1, "the sim to connect"
         )
         _start_day(client)
-        _wait(lambda: len(metrics) >= 1, 60, "the end of the day")
+        wait_until(lambda: len(metrics) >= 1, 60, "the end of the day")
         _start_day(client, "the second start_day")
     finally:
         sim.stop()

@@ -13,7 +13,7 @@ from chute_mapper.learning.observation import HINT_FEATURE, Observation, trainin
 from chute_mapper.learning.qnet import SharedQNet
 from chute_mapper.learning.training.config import ConfigError, default_train_config
 from chute_mapper.learning.training.controller import VDNController
-from chute_mapper.learning.training.groups import EpisodeGroups, ExhaustiveGroups, RandomGroups
+from chute_mapper.learning.training.groups import EpisodeGroups, ExhaustiveGroups
 from chute_mapper.learning.training.learner import margin_loss
 from chute_mapper.learning.training.loop import net_shape, reward_scale, train_vdn
 from chute_mapper.learning.training.resume import CHECKPOINT
@@ -23,6 +23,7 @@ from chute_mapper.mapping.evaluation import evaluate, summarise
 from chute_mapper.mapping.tuning import load_tuned
 from sim_node.fallback import reactive_action
 from sim_node.seeds import VALIDATION_SEED
+from training_helpers import Stop, resumable_run, stop_after
 
 
 def _frozen(scenario, **kw):
@@ -150,28 +151,12 @@ def test_a_stopped_vectorised_run_resumes_to_the_same_model(tmp_path, simplified
         episodes=12, n_envs=4, learning_starts=20, eval_every=4, checkpoint_every=4, select="worst",
         buffer_size=500, observation="reactive_hint", warm_start_days=2, warm_start_updates=5)
 
-    class Stop(Exception):
-        pass
-
-    def run(run_dir, stop_after=None):
-        selector = RandomGroups(len(simplified.groups), seed=[7, 5])
-        if stop_after is not None:
-            calls = {"n": 0}
-            original = selector.episode_group
-
-            def episode_group(rng, n):
-                if calls["n"] == stop_after:
-                    raise Stop
-                calls["n"] += 1
-                return original(rng, n)
-
-            selector.episode_group = episode_group
-        return train_vdn(simplified, cfg, selector, 7, eval_groups=[0, 4, 8], curves_csv=run_dir / "curves.csv",
-                         progress=False, run_dir=run_dir)
+    def run(run_dir, stop_at=None):
+        return resumable_run(simplified, cfg, run_dir, stop_at)
 
     whole = run(tmp_path / "whole")
     with pytest.raises(Stop):
-        run(tmp_path / "parts", stop_after=9)  # stops in the third round, after the checkpoint at episode 8
+        run(tmp_path / "parts", stop_at=9)  # stops in the third round, after the checkpoint at episode 8
     assert (tmp_path / "parts" / CHECKPOINT / "state.json").is_file()
     resumed = run(tmp_path / "parts")
     for k, v in whole.net.state_dict().items():
@@ -222,19 +207,7 @@ def test_online_q_cb_learns_during_drmarl_logs_its_hit_rate_and_resumes(tmp_path
     assert all(0.0 <= r <= 1.0 for r in rates) and sel.probes == -(-8 * sc.config.floor.n_steps // 3)
     assert whole.simulated_steps == 8 * 10 + sel.probes * (len(sc.groups) - 1)  # a probe runs every group
 
-    class Stop(Exception):
-        pass
-
-    sel2 = _online_selector(sc, cfg)
-    original, calls = sel2.episode_group, {"n": 0}
-
-    def episode_group(rng, n):
-        if calls["n"] == 5:
-            raise Stop
-        calls["n"] += 1
-        return original(rng, n)
-
-    sel2.episode_group = episode_group
+    sel2 = stop_after(_online_selector(sc, cfg), 5)
     with pytest.raises(Stop):
         train_vdn(sc, cfg, sel2, 7, eval_groups=[0, 4, 8], progress=False, run_dir=tmp_path / "parts")
     resumed_sel = _online_selector(sc, cfg)
