@@ -58,3 +58,12 @@ def test_the_shipping_rule_picks_the_better_candidate_on_validation_days(tmp_pat
     assert picked == (good if worst[str(good)] <= worst[str(bad)] else bad)
     assert worst[str(good)] != worst[str(bad)]
     assert read_manifest(good).kind == "vdn"
+
+
+def test_rebuilding_the_ablation_document_keeps_the_levers_section(tmp_path):
+    from chute_mapper.reports.sections import keep_sections
+
+    doc = tmp_path / "learning_ablation.md"
+    levers.write(_measure([-0.01, -0.011, -0.012]), 200, tmp_path)
+    rebuilt = keep_sections(doc, "# Learner settings\n\nnew ablation tables\n", [(levers.START, levers.END)])
+    assert rebuilt.startswith("# Learner settings\n\nnew ablation tables\n") and "| lockstep |" in rebuilt

@@ -19,7 +19,9 @@ from chute_mapper.learning.learned_policy import load_policy
 from chute_mapper.learning.training.config import TrainConfig, default_train_config
 from chute_mapper.mapping.baselines import ForecastStaticPolicy, ReactivePolicy
 from chute_mapper.mapping.evaluation import evaluate, summarise
+from chute_mapper.reports import levers
 from chute_mapper.reports.runs import RunSet
+from chute_mapper.reports.sections import keep_sections
 from chute_mapper.sweep.engine import SweepError, add_engine_arguments
 from sim_node.scenario import Scenario
 
@@ -171,7 +173,8 @@ def main(argv=None) -> int:
         "",
     ]
     out.mkdir(parents=True, exist_ok=True)
-    (out / "learning_ablation.md").write_text("\n".join(head + body) + "\n")
+    doc = out / "learning_ablation.md"  # keeps the section chute_mapper.reports.levers writes into it
+    doc.write_text(keep_sections(doc, "\n".join(head + body) + "\n", [(levers.START, levers.END)]))
     print(f"wrote {out / 'learning_ablation.md'}")
     return 0
 

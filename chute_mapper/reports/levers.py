@@ -28,7 +28,10 @@ from chute_mapper.learning.training.config import TrainConfig, default_train_con
 from chute_mapper.mapping.baselines import ReactivePolicy
 from chute_mapper.mapping.evaluation import evaluate
 from chute_mapper.mapping.tuning import load_tuned
+from chute_mapper.reports.claims import paired
+from chute_mapper.reports.compute import group_rates
 from chute_mapper.reports.runs import RunSet
+from chute_mapper.reports.sections import write_section
 from chute_mapper.sweep.engine import SweepError, add_engine_arguments
 from sim_node.scenario import Scenario
 
@@ -125,14 +128,14 @@ def qcb_markdown(q: dict) -> list[str]:
 
 def _rates(policy, sc: Scenario, days: int, seed: int) -> np.ndarray:
     """(groups,) mean recirculation rate per group on the test days."""
-    res = evaluate(sc.floor(), policy, list(range(len(sc.groups))), days, [seed], sc.groups.labels)
-    return np.array([r.mean("recirculation_rate") for r in res])
+    return group_rates(evaluate(sc.floor(), policy, list(range(len(sc.groups))), days, [seed], sc.groups.labels))
 
 
 def _paired(x: list[float]) -> dict:
+    """Seed-by-seed differences (already paired): their mean and standard error (claims.paired), and the values."""
     a = np.asarray(x, dtype=float)
-    se = float(a.std(ddof=1) / np.sqrt(a.size)) if a.size > 1 else float("nan")
-    return {"mean": float(a.mean()), "se": se, "values": [float(v) for v in a]}
+    mean, se = paired(a, np.zeros_like(a))
+    return {"mean": mean, "se": se, "values": [float(v) for v in a]}
 
 
 def measure(paths: dict[tuple[str, int], Path], days: int, test_seed: int, before: Path | None = None) -> dict:
@@ -228,14 +231,8 @@ def _verdict(m: dict) -> str:
 
 def write(m: dict, episodes: int, out: Path, q: dict | None = None) -> None:
     (out / "learning_levers.json").write_text(json.dumps({"episodes": episodes, **m, "qcb": q}, indent=1) + "\n")
-    doc = out / "learning_ablation.md"
-    text = doc.read_text() if doc.is_file() else "# Learner settings: the measurements behind them\n"
-    section = "\n".join(markdown(m, episodes, q))
-    if START in text and END in text:
-        text = text[: text.index(START)] + section + text[text.index(END) + len(END):]
-    else:
-        text = text.rstrip("\n") + "\n\n" + section + "\n"
-    doc.write_text(text)
+    write_section(out / "learning_ablation.md", START, END, "\n".join(markdown(m, episodes, q)),
+                  "# Learner settings: the measurements behind them")
 
 
 def main(argv=None) -> int:

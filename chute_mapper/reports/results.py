@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+from chute_mapper.reports import sections
 from chute_mapper.reports.compute import compute_large, compute_simplified, large_paths, simplified_paths
 from chute_mapper.reports.plan import PLANS, Plan
 from chute_mapper.reports.render_large import large_markdown
@@ -50,11 +51,7 @@ KEPT_SECTIONS = (("<!-- shift:start -->", "<!-- shift:end -->"),)  # chute_mappe
 
 def keep_sections(path: Path, text: str) -> str:
     """``text`` with the KEPT_SECTIONS of the document now at ``path`` appended, where ``text`` lacks them."""
-    old = path.read_text() if path.is_file() else ""
-    for start, end in KEPT_SECTIONS:
-        if start in old and end in old and start not in text:
-            text = text.rstrip("\n") + "\n\n" + old[old.index(start): old.index(end) + len(end)] + "\n"
-    return text
+    return sections.keep_sections(path, text, KEPT_SECTIONS)
 
 
 def build(plan: Plan, runs: Path, out: Path, retrain: bool, only: str | None = None, engine: str = "serial",

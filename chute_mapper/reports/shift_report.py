@@ -40,6 +40,7 @@ from chute_mapper.mapping.evaluation import GroupResult, evaluate, evaluate_dist
 from chute_mapper.mapping.guard import guarded
 from chute_mapper.mapping.shift import InSetDays, ShiftMonitor, calibrate, in_set_day
 from chute_mapper.mapping.shift_cases import DESCRIPTIONS, out_of_set_cases
+from chute_mapper.reports.sections import write_section
 from sim_node.scenario import Scenario
 
 COMMAND = ".venv/bin/python -m chute_mapper.reports.shift_report --out docs"
@@ -395,14 +396,8 @@ def markdown(m: dict) -> list[str]:
 
 def write(m: dict, out: Path) -> None:
     (out / "shift.json").write_text(json.dumps(m, indent=1) + "\n")
-    doc = out / "results.md"
-    text = doc.read_text() if doc.is_file() else "# Results: the paper's experiments on our simulator\n"
-    section = "\n".join(markdown(m))
-    if START in text and END in text:
-        text = text[: text.index(START)] + section + text[text.index(END) + len(END):]
-    else:
-        text = text.rstrip("\n") + "\n\n" + section + "\n"
-    doc.write_text(text)
+    write_section(out / "results.md", START, END, "\n".join(markdown(m)),
+                  "# Results: the paper's experiments on our simulator")
 
 
 def main(argv=None) -> int:
