@@ -51,6 +51,23 @@ class GroupSelector(abc.ABC):
     def episode_group(self, rng: np.random.Generator, n_groups: int) -> int:
         return int(rng.integers(n_groups))
 
+    def bind(self, observation: Observation, value_fn: Callable | None) -> None:
+        """The trainer tells a selector that scores next states their features and its target's V(s')."""
+
+    def round_hit_rate(self) -> float | None:
+        """How often the selector named the true worst group since the last call (None: it does not measure it)."""
+        return None
+
+    # what a training checkpoint keeps of a selector that learns (online Q_CB); the others keep nothing
+    def state_tensors(self) -> dict:
+        return {}
+
+    def state_meta(self) -> dict | None:
+        return None
+
+    def load_state(self, tensors: dict, meta: dict | None) -> None:
+        pass
+
     @abc.abstractmethod
     def step(self, floor: Floor, features: np.ndarray, actions: np.ndarray) -> StepResult: ...
 
@@ -106,7 +123,12 @@ class ExhaustiveGroups(GroupSelector):
         self.gamma = gamma
         self.reward_scale = reward_scale
         self.value_fn = value_fn
-        self.observation = Observation()  # the trainer sets the network's observation set
+        self.observation = Observation()  # the trainer sets the network's observation set (bind)
+
+    def bind(self, observation, value_fn):
+        self.observation = observation
+        if self.value_fn is None and self.worst_case == "return":
+            self.value_fn = value_fn
 
     def scores(self, floor: Floor, actions: np.ndarray):
         if self.worst_case == "return" and self.value_fn is None:

@@ -22,7 +22,7 @@ from chute_mapper.learning.qnet import NetShape, SharedQNet
 from chute_mapper.learning.training.config import TrainConfig
 from chute_mapper.learning.training.controller import VDNController
 from chute_mapper.learning.training.curves import CurveLog
-from chute_mapper.learning.training.groups import ExhaustiveGroups, GroupSelector
+from chute_mapper.learning.training.groups import GroupSelector
 from chute_mapper.learning.training.learner import VDNLearner
 from chute_mapper.learning.training.replay import Transition, transition_buffer
 from chute_mapper.learning.training.resume import RunState, load_checkpoint, save_checkpoint
@@ -182,7 +182,7 @@ def _run_days(parts: dict, scenario: Scenario, cfg: TrainConfig, seed: int, ep: 
     wall = time.perf_counter() - t0
     rows = [curve_row(ep + k, result, learner.updates, wall, eps, groups[k], float(returns[k]), floors[k].metrics(),
                       losses) for k in range(K)]
-    hit = selector.round_hit_rate() if hasattr(selector, "round_hit_rate") else None  # online Q_CB (online_cb.py)
+    hit = selector.round_hit_rate()  # online Q_CB measures it (online_cb.py); the others give None
     if hit is not None:  # Q_CB's argmin against the truth on this round's probed steps
         for row in rows:
             row["group_hit_rate"] = round(hit, 4)
@@ -227,10 +227,7 @@ def _parts(scenario: Scenario, cfg: TrainConfig, selector: GroupSelector, seed: 
     net = SharedQNet(shape)
     learner = VDNLearner(net, cfg)
     observation = training_observation(cfg.observation, scenario.name)
-    if isinstance(selector, ExhaustiveGroups) or hasattr(selector, "round_hit_rate"):  # they score next states
-        selector.observation = observation
-        if selector.value_fn is None and cfg.worst_case == "return":
-            selector.value_fn = learner.target_values
+    selector.bind(observation, learner.target_values)
     controller = VDNController(net, scenario.config.floor, cfg.exploration, seed=[seed, 2], observation=observation)
     return {
         "floors": floors, "shape": shape, "net": net, "learner": learner, "selector": selector,

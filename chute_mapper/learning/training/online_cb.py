@@ -21,6 +21,13 @@ from chute_mapper.learning.qnet import BanditNet
 from chute_mapper.learning.training.cb import Context, context_buffer, fit_step
 from chute_mapper.learning.training.config import TrainConfig
 from chute_mapper.learning.training.groups import BanditGroups, StepResult, group_targets
+from chute_mapper.learning.training.resume import (
+    buffer_tensors,
+    load_buffer,
+    load_optimizer,
+    optimizer_tensors,
+    prefixed,
+)
 from sim_node.floor import StepOutcome
 
 
@@ -68,6 +75,11 @@ class OnlineBanditGroups(BanditGroups):
             fit_step(self.cb, self.opt, self.buffer.sample(self.cfg.cb.batch_size), self.cfg.grad_clip)
         return StepResult(out, g, simulated)
 
+    def bind(self, observation, value_fn):
+        self.observation = observation
+        if self.value_fn is None and self.cfg.worst_case == "return":
+            self.value_fn = value_fn
+
     def round_hit_rate(self) -> float | None:
         """The hit rate of the probes since the last call (a lockstep round), or None if there were none."""
         rate = self.round_hits / self.round_probes if self.round_probes else None
@@ -77,26 +89,16 @@ class OnlineBanditGroups(BanditGroups):
     # ------------------------------------------------------------------ what a training checkpoint keeps
     def state_tensors(self) -> dict[str, torch.Tensor]:
         t = {f"cb.{k}": v for k, v in self.cb.state_dict().items()}
-        for i, st in self.opt.state_dict()["state"].items():
-            t.update({f"opt.{i}.{k}": v if torch.is_tensor(v) else torch.tensor(v) for k, v in st.items()})
-        for name, arr in zip(self.buffer.record._fields, self.buffer.arrays):
-            t[f"buffer.{name}"] = torch.from_numpy(np.ascontiguousarray(arr[: self.buffer.size]))
+        t.update({f"opt.{k}": v for k, v in optimizer_tensors(self.opt).items()})
+        t.update({f"buffer.{k}": v for k, v in buffer_tensors(self.buffer).items()})
         return t
 
     def state_meta(self) -> dict:
         return {"steps": self.steps, "hits": self.hits, "probes": self.probes, "size": self.buffer.size,
                 "pos": self.buffer.pos, "optimizer_groups": self.opt.state_dict()["param_groups"]}
 
-    def load_state(self, t: dict[str, torch.Tensor], meta: dict) -> None:
-        self.cb.load_state_dict({k[3:]: v for k, v in t.items() if k.startswith("cb.")})
-        opt_state: dict[int, dict] = {}
-        for k, v in t.items():
-            if k.startswith("opt."):
-                _, i, name = k.split(".", 2)
-                opt_state.setdefault(int(i), {})[name] = v
-        self.opt.load_state_dict({"state": opt_state, "param_groups": meta["optimizer_groups"]})
-        size = int(meta["size"])
-        for name, arr in zip(self.buffer.record._fields, self.buffer.arrays):
-            arr[:size] = t[f"buffer.{name}"].numpy()
-        self.buffer.size, self.buffer.pos = size, int(meta["pos"])
+    def load_state(self, t: dict[str, torch.Tensor], meta: dict | None) -> None:
+        self.cb.load_state_dict(prefixed(t, "cb."))
+        load_optimizer(self.opt, prefixed(t, "opt."), meta["optimizer_groups"])
+        load_buffer(self.buffer, prefixed(t, "buffer."), int(meta["size"]), int(meta["pos"]))
         self.steps, self.hits, self.probes = int(meta["steps"]), int(meta["hits"]), int(meta["probes"])

@@ -48,24 +48,50 @@ def _generators(parts: dict[str, Any]) -> dict[str, np.random.Generator]:
     return gens
 
 
+def prefixed(t: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
+    """The tensors of ``t`` whose names start with ``prefix``, the prefix taken off."""
+    return {k[len(prefix):]: v for k, v in t.items() if k.startswith(prefix)}
+
+
+def optimizer_tensors(opt: torch.optim.Optimizer) -> dict[str, torch.Tensor]:
+    """An optimiser's per-parameter state as named tensors (``{param}.{name}``); its param_groups go to JSON."""
+    return {f"{i}.{k}": v if torch.is_tensor(v) else torch.tensor(v)
+            for i, st in opt.state_dict()["state"].items() for k, v in st.items()}
+
+
+def load_optimizer(opt: torch.optim.Optimizer, t: dict[str, torch.Tensor], groups: list) -> None:
+    state: dict[int, dict] = {}
+    for k, v in t.items():
+        i, name = k.split(".", 1)
+        state.setdefault(int(i), {})[name] = v
+    opt.load_state_dict({"state": state, "param_groups": groups})
+
+
+def buffer_tensors(buf) -> dict[str, torch.Tensor]:
+    """A replay buffer's filled records, one tensor per field."""
+    return {name: torch.from_numpy(np.ascontiguousarray(arr[:buf.size]))
+            for name, arr in zip(buf.record._fields, buf.arrays)}
+
+
+def load_buffer(buf, t: dict[str, torch.Tensor], size: int, pos: int) -> None:
+    for name, arr in zip(buf.record._fields, buf.arrays):
+        arr[:size] = t[name].numpy()
+    buf.size, buf.pos = size, pos
+
+
 def _tensors(parts: dict[str, Any]) -> tuple[dict[str, torch.Tensor], dict]:
     learner, best = parts["learner"], parts["best"]
     t = {f"net.{k}": v for k, v in learner.net.state_dict().items()}
     t.update({f"target.{k}": v for k, v in learner.target.state_dict().items()})
-    opt = learner.opt.state_dict()
-    for i, st in opt["state"].items():
-        t.update({f"opt.{i}.{k}": v if torch.is_tensor(v) else torch.tensor(v) for k, v in st.items()})
+    t.update({f"opt.{k}": v for k, v in optimizer_tensors(learner.opt).items()})
     for key in ("buffer", "demos"):  # the replay buffer and the warm start's demonstrations
-        buf = parts[key]
-        for name, arr in zip(buf.record._fields, buf.arrays):
-            t[f"{key}.{name}"] = torch.from_numpy(np.ascontiguousarray(arr[:buf.size]))
+        t.update({f"{key}.{k}": v for k, v in buffer_tensors(parts[key]).items()})
     if best.best_state is not None:
         t.update({f"best.{k}": v for k, v in best.best_state.items()})
-    sel = parts["selector"]
-    if hasattr(sel, "state_tensors"):  # a selector that learns (online Q_CB) keeps its own state
-        t.update({f"selector.{k}": v for k, v in sel.state_tensors().items()})
+    # a selector that learns (online Q_CB) keeps its own state; the others have none
+    t.update({f"selector.{k}": v for k, v in parts["selector"].state_tensors().items()})
     t["torch_rng"] = torch.get_rng_state()
-    return {k: v.detach().cpu().contiguous() for k, v in t.items()}, opt["param_groups"]
+    return {k: v.detach().cpu().contiguous() for k, v in t.items()}, learner.opt.state_dict()["param_groups"]
 
 
 def save_checkpoint(run_dir: Path, identity: dict, state: RunState, parts: dict[str, Any]) -> Path:
@@ -85,8 +111,7 @@ def save_checkpoint(run_dir: Path, identity: dict, state: RunState, parts: dict[
                                               "kept": best.best_state is not None, "warm_row": best.warm_row},
         "generators": {k: g.bit_generator.state for k, g in _generators(parts).items()},
     }
-    if hasattr(parts["selector"], "state_meta"):
-        meta["selector"] = parts["selector"].state_meta()
+    meta["selector"] = parts["selector"].state_meta()
     (tmp / "state.json").write_text(json.dumps(meta, default=float))
     old = Path(run_dir) / f".{CHECKPOINT}.old"
     if final.exists():
@@ -108,30 +133,21 @@ def load_checkpoint(run_dir: Path, identity: dict, parts: dict[str, Any]) -> Run
                           "remove it to train from the start")
     t = load_file(str(path / "state.safetensors"))
     learner, best = parts["learner"], parts["best"]
-    learner.net.load_state_dict({k[4:]: v for k, v in t.items() if k.startswith("net.")})
-    learner.target.load_state_dict({k[7:]: v for k, v in t.items() if k.startswith("target.")})
-    opt_state: dict[int, dict] = {}
-    for k, v in t.items():
-        if k.startswith("opt."):
-            _, i, name = k.split(".", 2)
-            opt_state.setdefault(int(i), {})[name] = v
-    learner.opt.load_state_dict({"state": opt_state, "param_groups": meta["optimizer_groups"]})
+    learner.net.load_state_dict(prefixed(t, "net."))
+    learner.target.load_state_dict(prefixed(t, "target."))
+    load_optimizer(learner.opt, prefixed(t, "opt."), meta["optimizer_groups"])
     learner.updates = int(meta["updates"])
     for key in ("buffer", "demos"):
         kept = meta.get(key, {"size": 0, "pos": 0})  # checkpoints written before demonstrations were kept: none
-        buf, size = parts[key], int(kept["size"])
-        for name, arr in zip(buf.record._fields, buf.arrays):
-            arr[:size] = t[f"{key}.{name}"].numpy()
-        buf.size, buf.pos = size, int(kept["pos"])
+        load_buffer(parts[key], prefixed(t, f"{key}."), int(kept["size"]), int(kept["pos"]))
     b = meta["best"]
     best.best_score, best.best_episode, best.warm_row = float(b["score"]), b["episode"], b.get("warm_row", {})
-    best.best_state = {k[5:]: v for k, v in t.items() if k.startswith("best.")} if b["kept"] else None
+    best.best_state = prefixed(t, "best.") if b["kept"] else None
     for k, g in _generators(parts).items():
         if k in meta["generators"]:  # "demos" is absent from checkpoints written before it existed
             g.bit_generator.state = meta["generators"][k]
     torch.set_rng_state(t["torch_rng"])
-    if hasattr(parts["selector"], "load_state"):
-        parts["selector"].load_state({k[9:]: v for k, v in t.items() if k.startswith("selector.")}, meta["selector"])
+    parts["selector"].load_state(prefixed(t, "selector."), meta.get("selector"))
     return RunState(int(meta["episode"]), int(meta["env_steps"]), int(meta["simulated_steps"]),
                     float(meta["wall_s"]), list(meta["rows"]))
 
