@@ -370,7 +370,7 @@ MAPPER_REPORT_TYPES: dict[str, Any] = {
     **dict.fromkeys(("day", "steps_observed", "decisions", "guard_decisions", "switches", "flagged_at",
                      "guard_from"), int),
     **dict.fromkeys(("statistic_max", "threshold"), float),
-    "complete": lambda text: text.strip().lower() in ("true", "1"),
+    "complete": lambda text: _flag(text),
 }
 
 
@@ -383,13 +383,22 @@ def mapper_day_report_msg(values: Mapping[str, Any], stamp_ns: int, scenario_nam
 
 def parse_mapper_day_report(msg) -> dict[str, Any]:
     """The values of a ``mapper/day_report`` message, typed (MAPPER_REPORT_TYPES; an empty value is None)."""
+    return _parse_key_values(msg, MAPPER_REPORT_TYPES, "mapper day report", empty_is_none=True)
+
+
+def _parse_key_values(msg, types: Mapping[str, Any], what: str, empty_is_none: bool = False) -> dict[str, Any]:
+    """The first status's key/value pairs, each converted by ``types`` (str when absent); a value that does not
+    convert is kept as its text; integers may be written as floats ("3.0")."""
     if not msg.status:
-        raise TopicError("mapper day report message has no status")
+        raise TopicError(f"{what} message has no status")
     out: dict[str, Any] = {}
     for kv in msg.status[0].values:
-        conv = MAPPER_REPORT_TYPES.get(kv.key, str)
+        conv = types.get(kv.key, str)
+        if empty_is_none and kv.value == "":
+            out[kv.key] = None
+            continue
         try:
-            out[kv.key] = None if kv.value == "" else conv(kv.value)
+            out[kv.key] = conv(kv.value) if conv is not int else int(float(kv.value))
         except ValueError:
             out[kv.key] = kv.value
     return out
@@ -430,16 +439,7 @@ METRIC_TYPES["aborted"] = _flag  # the day was stopped before its last step (old
 
 
 def parse_day_metrics(msg) -> dict[str, Any]:
-    if not msg.status:
-        raise TopicError("day metrics message has no status")
-    out: dict[str, Any] = {}
-    for kv in msg.status[0].values:
-        conv = METRIC_TYPES.get(kv.key, str)
-        try:
-            out[kv.key] = conv(kv.value) if conv is not int else int(float(kv.value))
-        except ValueError:
-            out[kv.key] = kv.value
-    return out
+    return _parse_key_values(msg, METRIC_TYPES, "day metrics")
 
 
 def metrics_from_dict(d: Mapping[str, Any]) -> DayMetrics:
