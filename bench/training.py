@@ -14,6 +14,9 @@ import argparse
 import os
 import time
 
+import numpy as np
+import torch
+
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 from chute_mapper.learning.training.cb import train_cb  # noqa: E402
@@ -87,6 +90,26 @@ def throughput(episodes: int) -> None:
     (s0, u0, x0), (s1, u1, x1) = rates.values()
     print(f"  lockstep / sequential: env steps {s1 / s0:.2f} x, updates {u1 / u0:.2f} x, sampled transitions "
           f"{x1 / x0:.2f} x")
+    update_cost(sc, base.with_overrides(**LOCKSTEP, learning_starts=10**9))
+
+
+def update_cost(sc: Scenario, cfg, repeats: int = 5) -> None:
+    """Where a gradient update's time goes: the whole update against the exact DP of its TD target, per batch size
+    (the buffer holds one lockstep round of days, collected without updates)."""
+    from chute_mapper.learning.training import loop
+    from chute_mapper.mapping.allocation import allocate_batch
+
+    parts = loop._parts(sc, cfg, EpisodeGroups(list(range(len(sc.groups)))), 0, None)
+    loop._run_days(parts, sc, cfg, 0, 0, cfg.n_envs, loop.TrainResult(parts["net"], parts["shape"]), 0.0)
+    learner, buffer = parts["learner"], parts["buffer"]
+    for b in (64, 256):
+        batch = buffer.sample(b)
+        q_next = learner.target(torch.from_numpy(batch.s2)).detach().numpy()
+        _, t_update = timed(lambda batch=batch: [learner.update(batch) for _ in range(repeats)])
+        _, t_dp = timed(lambda q=q_next, batch=batch: [allocate_batch(q, batch.budget2, dtype=np.float32,
+                                                                      marginal=True) for _ in range(repeats)])
+        print(f"  an update of {b}: {1e3 * t_update / repeats:.1f} ms, of which the TD target's exact DP "
+              f"{1e3 * t_dp / repeats:.1f} ms ({1e3 * t_update / repeats / b:.3f} ms per sampled transition)")
 
 
 def main() -> None:
