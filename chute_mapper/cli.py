@@ -544,21 +544,25 @@ def cmd_history(args: argparse.Namespace) -> int:
 
 def cmd_tune_reactive(args: argparse.Namespace) -> int:
     from chute_mapper.learning.training.train import parse_groups
-    from chute_mapper.mapping.tuning import GRID, PLAIN, score, shipped_path, tune, write_tuned
+    from chute_mapper.mapping.tuning import get_rule, score, shipped_path, tune, write_tuned
 
     scenario = _load_scenario(args.scenario)
+    rule = get_rule(args.rule)
     try:
         groups = parse_groups(args.groups, scenario)
     except ConfigError as exc:
         raise UsageError(str(exc)) from None
-    best, scores = tune(scenario, groups, args.days, GRID, progress=lambda m: print(m, file=sys.stderr, flush=True))
-    plain = next((s for s in scores if s.params == PLAIN), None) or score(scenario, PLAIN, groups, args.days)
-    out = Path(args.out) if args.out else shipped_path(scenario.name)
-    write_tuned(out, scenario, best, plain, groups, args.days, GRID, args.command_line)
-    print(f"tried {len(scores)} settings of the reactive rule on {args.days} validation day(s) of "
+    best, scores = tune(scenario, groups, args.days, rule.grid, rule=rule.name,
+                        progress=lambda m: print(m, file=sys.stderr, flush=True))
+    plain = next((s for s in scores if s.params == rule.plain), None) or score(scenario, rule.plain, groups,
+                                                                               args.days)
+    out = Path(args.out) if args.out else shipped_path(scenario.name, rule.name)
+    write_tuned(out, scenario, best, plain, groups, args.days, rule.grid, args.command_line)
+    print(f"tried {len(scores)} settings of the {rule.name} rule on {args.days} validation day(s) of "
           f"{len(groups)} group(s)")
-    print(f"plain reactive: mean {100 * plain.mean:.2f}%, worst group {plain.worst_group} {100 * plain.worst:.2f}%")
-    print(f"tuned reactive: mean {100 * best.mean:.2f}%, worst group {best.worst_group} {100 * best.worst:.2f}% "
+    print(f"plain {rule.name}: mean {100 * plain.mean:.2f}%, worst group {plain.worst_group} "
+          f"{100 * plain.worst:.2f}%")
+    print(f"tuned {rule.name}: mean {100 * best.mean:.2f}%, worst group {best.worst_group} {100 * best.worst:.2f}% "
           f"with {best.params.to_dict()}")
     print(f"wrote {out}")
     return 0
@@ -648,13 +652,17 @@ def _add_shift_parsers(sub) -> None:
 
 
 def _add_tune_parser(sub) -> None:
-    u = sub.add_parser("tune-reactive", help="tune the reactive baseline's knobs on validation days",
-                       description="Tune the reactive rule's knobs for the worst group on validation days.")
+    u = sub.add_parser("tune-reactive", help="tune a heuristic baseline's knobs on validation days",
+                       description="Tune a heuristic's knobs (the reactive rule's, or with --rule induction the "
+                                   "induction rule's) for the worst group on validation days.")
     u.add_argument("--scenario", default=DEFAULT_SCENARIO, help=SCENARIO_HELP)
+    u.add_argument("--rule", default="reactive", choices=("reactive", "induction"),
+                   help="reactive (sim_node/fallback.py) or induction (chute_mapper/mapping/induction_rule.py)")
     u.add_argument("--groups", default="all", help="training groups to tune on: all, yearN or a comma list")
     u.add_argument("--days", type=int, default=2, help="validation days per group")
-    u.add_argument("--out", help="where to write the YAML (default: the shipped file the 'tuned_reactive' policy "
-                                 "reads, chute_mapper/mapping/tuned/<scenario>.yaml)")
+    u.add_argument("--out", help="where to write the YAML (default: the shipped file the 'tuned_reactive' or "
+                                 "'tuned_induction' policy reads, chute_mapper/mapping/tuned/<scenario>[_induction]"
+                                 ".yaml)")
     u.set_defaults(func=cmd_tune_reactive)
 
 

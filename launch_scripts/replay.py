@@ -46,22 +46,27 @@ def parse_args(argv=None):
 
 
 def read_open_loop(bag: str):
-    """The bag's floor info text, its floor states in order, and its recorded assignments by (day, step)."""
+    """The bag's floor info text, its floor states in order, its recorded assignments and its induction tables by
+    (day, step)."""
     from chute_mapper.bag.bagfile import messages
     from sim_node import topics as T
 
-    info_text, states, recorded = None, [], {}
-    for topic, _, _, msg in messages(bag, [T.FLOOR_INFO, T.FLOOR_STATE, T.ASSIGNMENT]):
+    info_text, states, recorded, inductions = None, [], {}, {}
+    for topic, _, _, msg in messages(bag, [T.FLOOR_INFO, T.FLOOR_STATE, T.ASSIGNMENT, T.FLOOR_INDUCTION]):
         if topic == T.FLOOR_INFO:
             info_text = info_text or msg.data
         elif topic == T.FLOOR_STATE:
             table = T.parse_table(msg, T.STATE_FIELDS)
             states.append(table)
+        elif topic == T.FLOOR_INDUCTION:
+            table = T.parse_table(msg, T.INDUCTION_FIELDS)
+            s, d = T.step_day(table)
+            inductions[(d, s)] = table
         else:
             table = T.parse_table(msg, T.ASSIGNMENT_FIELDS)
             s, d = T.step_day(table)
             recorded[(d, s)] = table["new_chutes"].astype(int)
-    return info_text, states, recorded
+    return info_text, states, recorded, inductions
 
 
 def open_loop(args) -> int:
@@ -69,7 +74,7 @@ def open_loop(args) -> int:
     from sim_node import topics as T
 
     try:
-        info_text, states, recorded = read_open_loop(args.bag)
+        info_text, states, recorded, inductions = read_open_loop(args.bag)
     except (BagError, T.TopicError) as exc:
         print(f"replay: error: {exc}", file=sys.stderr)
         return 2
@@ -84,11 +89,14 @@ def open_loop(args) -> int:
     run_dir = Path(args.run_dir or tempfile.mkdtemp(prefix="replay_"))
     env = ros_env(domain, run_dir / "ros_log")
     adopt_ros_env(env)
-    return serve_to_mapper(args, env, run_dir, info_text, states, recorded)
+    return serve_to_mapper(args, env, run_dir, info_text, states, recorded, inductions)
 
 
-def serve_to_mapper(args, env, run_dir: Path, info_text: str, states: list, recorded: dict) -> int:
-    """Start a mapper process, send it every recorded floor state, compare its answers with the recorded ones."""
+def serve_to_mapper(args, env, run_dir: Path, info_text: str, states: list, recorded: dict,
+                    inductions: dict | None = None) -> int:
+    """Start a mapper process, send it every recorded floor state (each step's recorded induction after its answer,
+    as the sim sends it: the shift monitor and an induction observation need it), compare its answers with the
+    recorded ones."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
@@ -99,8 +107,9 @@ def serve_to_mapper(args, env, run_dir: Path, info_text: str, states: list, reco
     mapper = NodeProcess.node("mapper_node", "mapper_node", {"model": args.model, "solver": args.solver}, env, run_dir)
     code = 0
     try:
-        pub, answers = connect_mapper(node, mapper, info_text, stop)
-        equal, compared, missing = ask_every_state(node, pub, answers, states, recorded, args.timeout, stop)
+        pub, answers, pub_induction = connect_mapper(node, mapper, info_text, stop)
+        equal, compared, missing = ask_every_state(node, pub, answers, states, recorded, args.timeout, stop,
+                                                   inductions or {}, pub_induction)
         print_open_loop(args, len(states), equal, compared, missing)
         code = 0 if missing == 0 else 1
     except (TimeoutError, RuntimeError) as exc:
@@ -127,6 +136,7 @@ def connect_mapper(node, mapper: NodeProcess, info_text: str, stop: dict):
     answers: dict = {}
     publisher(node, T.FLOOR_INFO).publish(String(data=info_text))
     pub = publisher(node, T.FLOOR_STATE)
+    pub_induction = publisher(node, T.FLOOR_INDUCTION)
 
     def on_answer(msg):
         table = T.parse_table(msg, T.ASSIGNMENT_FIELDS)
@@ -136,15 +146,18 @@ def connect_mapper(node, mapper: NodeProcess, info_text: str, stop: dict):
     mapper.wait_ready(90)
     deadline = time.monotonic() + 30
     # our own endpoints matched, not just the graph: a state sent before the match would be lost
-    while pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1:
+    while pub.get_subscription_count() < 1 or pub_induction.get_subscription_count() < 1 \
+            or sub.get_publisher_count() < 1:
         if time.monotonic() > deadline or stop["flag"]:
             raise TimeoutError("the mapper did not connect")
         rclpy.spin_once(node, timeout_sec=0.05)
-    return pub, answers
+    return pub, answers, pub_induction
 
 
-def ask_every_state(node, pub, answers: dict, states: list, recorded: dict, timeout: float, stop: dict):
-    """Publish each state and wait up to ``timeout`` s for its answer; return (equal, compared, missing)."""
+def ask_every_state(node, pub, answers: dict, states: list, recorded: dict, timeout: float, stop: dict,
+                    inductions: dict | None = None, pub_induction=None):
+    """Publish each state, wait up to ``timeout`` s for its answer, then publish the step's recorded induction (if
+    the bag has it); return (equal, compared, missing)."""
     import rclpy
 
     from sim_node import topics as T
@@ -158,6 +171,9 @@ def ask_every_state(node, pub, answers: dict, states: list, recorded: dict, time
             rclpy.spin_once(node, timeout_sec=0.01)
         if stop["flag"]:
             raise KeyboardInterrupt
+        if pub_induction is not None and (d, s) in (inductions or {}):
+            table = inductions[(d, s)]
+            pub_induction.publish(T.table_msg(T.INDUCTION_FIELDS, table, len(table["step"])))
         if (d, s) not in answers:
             missing += 1
             continue

@@ -103,6 +103,7 @@ class FloorState:
     sorted: np.ndarray  # cumulative packages sorted into eject chutes (throughput)
     recirculated: np.ndarray  # cumulative packages sent to the recirculation chute
     recirc_last: np.ndarray  # recirculated in the previous step
+    arrived_last: np.ndarray  # new packages of the previous step (what floor/induction published for it)
     shipped: np.ndarray  # cumulative packages that left in vehicles
     lost: np.ndarray  # recirculated packages that leave the floor (when recirculation does not re-enter)
     missed: np.ndarray  # packages still on the floor at their destination's final departure (miss the day)
@@ -112,7 +113,7 @@ class FloorState:
 
     ARRAYS = (
         "chutes", "induct", "recirc_buffer", "vehicle_load", "arrived", "inducted", "sorted", "recirculated",
-        "recirc_last", "shipped", "lost", "missed", "chutes_requested", "releases",
+        "recirc_last", "arrived_last", "shipped", "lost", "missed", "chutes_requested", "releases",
     )
 
     @staticmethod
@@ -272,6 +273,7 @@ def advance(
         sorted=b(st.sorted + sorted_),
         recirculated=b(st.recirculated + recirc),
         recirc_last=b(recirc),
+        arrived_last=b(arrivals),
         shipped=b(shipped),
         lost=b(lost),
         missed=b(missed),
@@ -295,6 +297,7 @@ class FloorObservation:
     vehicle_load: np.ndarray
     steps_to_departure: np.ndarray
     closed: np.ndarray
+    arrived_last: np.ndarray | None = None  # the previous step's new packages: floor/induction, not floor/state
 
     @staticmethod
     def of(dyn: FloorDynamics, st: FloorState, index: int = 0) -> "FloorObservation":
@@ -310,6 +313,7 @@ class FloorObservation:
             vehicle_load=st.vehicle_load[index].copy(),
             steps_to_departure=dyn.steps_to_departure[t].copy(),
             closed=st.step > dyn.last_departure,
+            arrived_last=st.arrived_last[index].copy(),
         )
 
     def features(self) -> np.ndarray:

@@ -368,7 +368,7 @@ def day_metrics_msg(metrics: DayMetrics, extra: Mapping[str, Any], stamp_ns: int
 MAPPER_REPORT_NAME = "chute_mapper/mapper_day_report"
 MAPPER_REPORT_TYPES: dict[str, Any] = {
     **dict.fromkeys(("day", "steps_observed", "decisions", "guard_decisions", "switches", "flagged_at",
-                     "guard_from"), int),
+                     "guard_from", "induction_missing"), int),
     **dict.fromkeys(("statistic_max", "threshold"), float),
     "complete": lambda text: _flag(text),
 }

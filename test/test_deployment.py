@@ -6,7 +6,7 @@ import dataclasses
 import pytest
 
 from chute_mapper.cli import main
-from chute_mapper.learning.deployment import KEY, warning
+from chute_mapper.learning.deployment import KEY, beats_every_tuned_rule, warning
 from chute_mapper.learning.model_io import read_manifest, resolve_model
 from chute_mapper.ros.mapper_node import info_summary
 
@@ -18,24 +18,37 @@ def test_the_shipped_models_carry_a_deployment_check_that_agrees_with_its_number
     model, tuned = check["model"], check["reactive (tuned)"]
     assert check["beats_tuned_reactive"] == (model["mean"] < tuned["mean"] and model["worst"] < tuned["worst"])
     assert check["command"].startswith(".venv/bin/python -m chute_mapper.reports.ship_models --recheck")
+    induction = check["induction (tuned)"]  # both scenarios ship a tuned induction rule
+    assert check["beats_tuned_induction"] == (model["mean"] < induction["mean"] and model["worst"] < induction["worst"])
     text = warning(m)
-    assert (text is None) == check["beats_tuned_reactive"]
+    assert (text is None) == beats_every_tuned_rule(check)
     summary = info_summary("/m", m, "dp", name)
-    assert ("warning" in summary) == (not check["beats_tuned_reactive"])
+    assert ("warning" in summary) == (not beats_every_tuned_rule(check))
 
 
 def test_the_warning_follows_the_check():
     m = read_manifest(resolve_model("default", "large_scale"))
     check = dict(m.extra[KEY])
-    losing = dataclasses.replace(m, extra={**m.extra, KEY: {**check, "beats_tuned_reactive": False}})
-    winning = dataclasses.replace(m, extra={**m.extra, KEY: {**check, "beats_tuned_reactive": True}})
+
+    def with_check(**flags):
+        return dataclasses.replace(m, extra={**m.extra, KEY: {**check, **flags}})
+
+    losing = warning(with_check(beats_tuned_reactive=False, beats_tuned_induction=True))
+    assert "does not beat the tuned reactive rule" in losing and losing.endswith("better off with `tuned_reactive`")
+    to_induction = warning(with_check(beats_tuned_reactive=True, beats_tuned_induction=False))
+    assert "does not beat the tuned induction rule" in to_induction and "tuned_induction" in to_induction
+    both = warning(with_check(beats_tuned_reactive=False, beats_tuned_induction=False))
+    assert "the tuned reactive rule or the tuned induction rule" in both
+    assert warning(with_check(beats_tuned_reactive=True, beats_tuned_induction=True)) is None
+    older = {k: v for k, v in check.items() if k not in ("beats_tuned_induction", "induction (tuned)")}
+    old = dataclasses.replace(m, extra={**m.extra, KEY: {**older, "beats_tuned_reactive": True}})
+    assert warning(old) is None  # a check made before the induction rule: judged on tuned reactive alone
     unchecked = dataclasses.replace(m, extra={k: v for k, v in m.extra.items() if k != KEY})
-    assert "does not beat the tuned reactive rule" in warning(losing)
-    assert warning(winning) is None and warning(unchecked) is None
+    assert warning(unchecked) is None
 
 
 def test_evaluate_prints_the_warning_for_a_model_that_does_not_beat_the_tuned_rule(capsys):
     check = read_manifest(resolve_model("default", "simplified")).extra[KEY]
     assert main(["evaluate", "--scenario", "simplified", "--model", "default", "--groups", "1", "--days", "1"]) == 0
     err = capsys.readouterr().err
-    assert ("does not beat the tuned reactive rule" in err) == (not check["beats_tuned_reactive"])
+    assert ("does not beat the tuned" in err) == (not beats_every_tuned_rule(check))

@@ -355,3 +355,74 @@ def test_the_sim_ignores_stale_duplicate_and_infeasible_answers(ros, tmp_path):
     assert m["stale_assignments"] >= 1
     assert m["fallback_steps"] == 2
     assert "fallback" in sim.output() and "infeasible" in sim.output()
+
+
+def _lean_on_arrivals(model, scenario):
+    """Make an untrained induction model's decisions hinge on the arrivals feature (its input weights x 50), and
+    check that they do: a day decided with zeros for the arrivals goes differently."""
+    import dataclasses
+
+    import torch
+
+    from chute_mapper.learning.learned_policy import VDNPolicy
+    from chute_mapper.learning.model_io import read_manifest, save_model
+    from sim_node.seeds import day_seed
+
+    pol = VDNPolicy.load(model, scenario.config.floor)
+    with torch.no_grad():
+        pol.net.body[0].weight[:, -1] *= 50.0
+    manifest = json.loads((model / "manifest.json").read_text())
+    assert read_manifest(model).floor.observation[-1] == "arrived_last"
+    save_model(model, pol.net, manifest)
+
+    class Blind(VDNPolicy):
+        def decide(self, obs):
+            return super().decide(dataclasses.replace(obs, arrived_last=0 * obs.arrived_last))
+
+    def actions(policy):
+        floor, got = scenario.floor(), []
+        obs = floor.reset(day_seed(5, 0), 3)
+        while not floor.done:
+            got.append(policy.act(obs))
+            floor.step(got[-1])
+            obs = floor.observe()
+        return np.stack(got)
+
+    pol = VDNPolicy.load(model, scenario.config.floor)
+    seeing = actions(pol)
+    assert seeing.sum() > 0 and not np.array_equal(seeing, actions(Blind(pol.net, scenario.config.floor,
+                                                                         observation=pol.observation)))
+
+
+def test_an_induction_model_over_ros_equals_in_process_and_replays_exactly(tmp_path, simplified):
+    """A model whose observation has the previous step's induction (floor/induction, not floor/state): over DDS
+    the mapper waits for it and maps the day as in process; open-loop replay sends the bag's induction, so every
+    recorded assignment is reproduced."""
+    from chute_mapper.learning.learned_policy import VDNPolicy
+    from chute_mapper.learning.training.config import default_train_config
+    from chute_mapper.learning.training.train import TrainJob, run_job
+    from chute_mapper.mapping.runner import run_day
+
+    cfg = default_train_config("simplified").with_overrides(
+        episodes=1, observation="induction", learning_starts=10**9, eval_every=0, checkpoint_every=0,
+        warm_start_days=4, warm_start_updates=200)  # it assigns chutes like the tuned rule, then leans on arrivals
+    model = run_job(TrainJob("marl", simplified, cfg, 0, tmp_path / "model", summary_days=0, progress=False)).path
+    _lean_on_arrivals(model, simplified)
+    run_dir = tmp_path / "run"
+    cmd = [PY, str(LAUNCHER), "--scenario", "simplified", "--group", "4", "--days", "1", "--seed", "5",
+           "--model", str(model), "--run-dir", str(run_dir), "--domain", str(DOMAIN), "--json"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=dict(os.environ))
+    assert r.returncode == 0, r.stdout + r.stderr
+    ros_day = json.loads(r.stdout[r.stdout.index("{"):])["days"][0]
+    pol = VDNPolicy.load(model, simplified.config.floor)
+    local = run_day(simplified.floor(), pol, group=3, seed=5, day=0).to_dict()
+    assert ros_day["fallback_steps"] == 0
+    for k, v in local.items():
+        assert ros_day[k] == pytest.approx(v), k
+    r = subprocess.run([PY, str(REPLAY), str(run_dir / "bag"), "--open-loop", "--model", str(model),
+                        "--domain", str(DOMAIN), "--json", "--run-dir", str(run_dir / "replay")],
+                       capture_output=True, text=True, timeout=300, env=dict(os.environ))
+    assert r.returncode == 0, r.stdout + r.stderr
+    res = json.loads(r.stdout[r.stdout.index("{"):])
+    n = simplified.config.floor.n_steps
+    assert res["compared"] == n and res["equal"] == n

@@ -22,7 +22,8 @@ def test_the_default_models_are_drmarl_fit_their_floor_and_say_how_they_were_cho
     if "selection" in shipped:  # chosen by the shipping rule among candidates on validation days
         rows = shipped["selection"]["candidates"]
         chosen = next(r for r in rows if r["path"] == shipped["copied_from"])
-        pool = [r for r in rows if r["beats_tuned_reactive"]] or rows
+        pool = ([r for r in rows if r.get("beats_every_tuned_rule")] or [r for r in rows if r["beats_tuned_reactive"]]
+                or rows)
         assert (chosen["worst"], chosen["mean"]) == min((r["worst"], r["mean"]) for r in pool)
         assert "chute_mapper.reports.levers" in shipped["reproduce"]
     else:

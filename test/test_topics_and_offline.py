@@ -217,3 +217,26 @@ def test_one_bad_bag_is_skipped_unless_strict(tmp_path, simplified):
         load_recorded(tmp_path / "all", strict=True)
     with pytest.raises(BagError, match="no usable recorded day"):
         load_recorded(bad)
+
+
+def test_offline_transitions_see_the_previous_steps_induction_as_the_floor_does(tmp_path, simplified):
+    """An ``induction`` model trained from bags sees what it would see on the floor: step t's features carry step
+    t - 1's recorded induction (zeros at step 0), feature for feature equal to the in-process observation."""
+    from chute_mapper.learning.observation import INDUCTION_FEATURE, training_observation
+
+    record_days(tmp_path / "b", simplified, [dt.date(2025, 1, 6)], group=2)
+    data = load_recorded(tmp_path)
+    obs_set = training_observation("induction", simplified.name)
+    assert obs_set.names[-1] == INDUCTION_FEATURE
+    trs = transitions(data, reward_scale(data.scenario), obs_set)
+    floor, pol = simplified.floor(), ReactivePolicy(simplified.config.floor)
+    floor.reset_recorded(data.days[0].arrivals)
+    obs = floor.observe()
+    for t in range(simplified.config.floor.n_steps):
+        np.testing.assert_array_equal(trs[t][0], obs_set.features(obs))
+        floor.step(pol.act(obs))
+        obs = floor.observe()
+    k = simplified.config.floor.chute_capacity
+    assert not trs[0][0][:, -1].any()
+    np.testing.assert_allclose(trs[5][0][:, -1], data.days[0].arrivals[4] / k, rtol=1e-6)
+    assert trs[5][0][:, -1].sum() > 0

@@ -1,10 +1,11 @@
-"""Is a learned mapper worth deploying? Its figures next to the plain and the tuned reactive rule on validation
-days, kept in the shipped model's manifest and said out loud where the model is used.
+"""Is a learned mapper worth deploying? Its figures next to the plain and the tuned reactive rule, and the tuned
+induction rule (mapping/induction_rule.py) where the scenario has one, on validation days, kept in the shipped
+model's manifest and said out loud where the model is used.
 
 The rule (issue 10): a model beats a rule when both its mean and its worst-group recirculation rate are lower
 on the same validation days (``[VALIDATION_SEED, day]``: never training or test days). A shipped model that
-does not beat the tuned reactive rule is still shipped, with a warning that ``chute-mapper evaluate --model
-default`` prints and the mapper publishes on ``/mapper/info``; nothing hides it.
+does not beat the tuned reactive rule, or the tuned induction rule, is still shipped, with a warning that
+``chute-mapper evaluate --model default`` prints and the mapper publishes on ``/mapper/info``; nothing hides it.
 """
 
 from __future__ import annotations
@@ -15,8 +16,9 @@ from chute_mapper.learning.learned_policy import load_policy
 from chute_mapper.learning.manifest import Manifest
 from chute_mapper.mapping.baselines import ReactivePolicy
 from chute_mapper.mapping.evaluation import evaluate, summarise
+from chute_mapper.mapping.induction_rule import InductionRulePolicy
 from chute_mapper.mapping.tuning import load_tuned
-from sim_node.config import ScenarioConfig
+from sim_node.config import ConfigError, ScenarioConfig
 from sim_node.scenario import Scenario
 from sim_node.seeds import VALIDATION_SEED
 
@@ -34,32 +36,49 @@ def _beats(a: dict, b: dict) -> bool:
 
 
 def deployment_check(scenario: Scenario, model: str | Path, days: int = 2) -> dict:
-    """The model, the reactive rule and the tuned reactive rule on ``days`` validation days of every group."""
+    """The model, the reactive rule, the tuned reactive rule and (if the scenario has it) the tuned induction rule on
+    ``days`` validation days of every group."""
     cfg = scenario.config.floor
     fig = {
         "model": _figures(scenario, load_policy(model, cfg), days),
         "reactive": _figures(scenario, ReactivePolicy(cfg), days),
         "reactive (tuned)": _figures(scenario, ReactivePolicy(cfg, load_tuned(scenario.name)), days),
     }
+    try:
+        induction = load_tuned(scenario.name, rule="induction")
+    except ConfigError:  # no tuned induction rule shipped for this scenario
+        induction = None
+    if induction is not None:
+        fig["induction (tuned)"] = _figures(scenario, InductionRulePolicy(cfg, induction), days)
     return {
         "seed": VALIDATION_SEED, "days_per_group": days, "groups": "all", **fig,
         "beats_reactive": _beats(fig["model"], fig["reactive"]),
         "beats_tuned_reactive": _beats(fig["model"], fig["reactive (tuned)"]),
+        **({"beats_tuned_induction": _beats(fig["model"], fig["induction (tuned)"])} if induction is not None else {}),
         "rule": "beats a rule = lower mean AND lower worst-group recirculation rate on the same validation days",
     }
 
 
+def beats_every_tuned_rule(check: dict) -> bool:
+    return bool(check.get("beats_tuned_reactive")) and check.get("beats_tuned_induction", True) is not False
+
+
 def warning(manifest: Manifest) -> str | None:
-    """One line for users when the model is not better than the tuned reactive rule (or was never checked)."""
+    """One line for users when the model is not better than a tuned rule it was checked against (None when it beats
+    them all, or was never checked): the rules it does not beat, and the better one to run instead."""
     check = manifest.extra.get(KEY)
-    if not isinstance(check, dict):
+    if not isinstance(check, dict) or beats_every_tuned_rule(check):
         return None
-    if check.get("beats_tuned_reactive"):
-        return None
-    m, t = check["model"], check["reactive (tuned)"]
-    return (f"this model does not beat the tuned reactive rule on validation days (model: mean {100 * m['mean']:.2f}%, "
-            f"worst group {100 * m['worst']:.2f}%; tuned reactive: mean {100 * t['mean']:.2f}%, worst group "
-            f"{100 * t['worst']:.2f}%): the floor is better off with `tuned_reactive`")
+    m = check["model"]
+    lost = [(key, policy) for key, policy, flag in (("reactive (tuned)", "tuned_reactive", "beats_tuned_reactive"),
+                                                    ("induction (tuned)", "tuned_induction", "beats_tuned_induction"))
+            if check.get(flag) is False]
+    rules = "; ".join(f"tuned {key.split()[0]}: mean {100 * check[key]['mean']:.2f}%, worst group "
+                      f"{100 * check[key]['worst']:.2f}%" for key, _ in lost)
+    best = min(lost, key=lambda kp: (check[kp[0]]["worst"], check[kp[0]]["mean"]))[1]
+    names = " or ".join(f"the tuned {key.split()[0]} rule" for key, _ in lost)
+    return (f"this model does not beat {names} on validation days (model: mean {100 * m['mean']:.2f}%, worst group "
+            f"{100 * m['worst']:.2f}%; {rules}): the floor is better off with `{best}`")
 
 
 def scenario_warning(manifest: Manifest, config: ScenarioConfig) -> str | None:

@@ -7,6 +7,8 @@
 * ``reactive``: each step the free chutes go to the destinations with the most recirculation per chute
   in the last step, each asking for as many chutes as would have sorted what it recirculated.
 * ``tuned_reactive``: the same rule with its knobs tuned on validation days (mapping/tuning.py).
+* ``induction`` / ``tuned_induction``: chutes sized from the previous step's induction (mapping/induction_rule.py),
+  plain and tuned.
 * ``random``: a joint action drawn uniformly from all feasible ones (range and budget).
 """
 
@@ -135,7 +137,7 @@ class RandomPolicy(Policy):
         return out
 
 
-BASELINES = ("static", "reactive", "tuned_reactive", "random")
+BASELINES = ("static", "reactive", "tuned_reactive", "induction", "tuned_induction", "random")
 
 
 def make_baseline(name: str, cfg: FloorConfig, forecast: InductionDistribution | None = None, seed=0,
@@ -153,6 +155,16 @@ def make_baseline(name: str, cfg: FloorConfig, forecast: InductionDistribution |
         from chute_mapper.mapping.tuning import load_tuned
 
         return ReactivePolicy(cfg, load_tuned(scenario))
+    if name in ("induction", "tuned_induction"):
+        from chute_mapper.mapping.induction_rule import InductionRulePolicy
+
+        if name == "induction":
+            return InductionRulePolicy(cfg)
+        if scenario is None:
+            raise ValueError("the tuned induction rule needs the scenario it was tuned for")
+        from chute_mapper.mapping.tuning import load_tuned
+
+        return InductionRulePolicy(cfg, load_tuned(scenario, rule="induction"))
     if name == "random":
         return RandomPolicy(cfg, seed)
     raise ValueError(f"unknown baseline policy '{name}' (choose from {', '.join(BASELINES)})")

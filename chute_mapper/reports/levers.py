@@ -52,6 +52,13 @@ LEVERS: tuple[tuple[str, str, dict], ...] = (
      "every update (weight 10), explore less still",
      {**LOCKSTEP, **HINT, **WARM, "warm_start_updates": 3000, "lr": 0.001, "imitation_weight_rl": 10.0,
       "eps_start": 0.1, "eps_end": 0.02}),
+    ("+ induction", "the previous step's new packages per destination in the observation (floor/induction)",
+     {**LOCKSTEP, **WARM, "observation": "induction", "warm_start_updates": 3000, "lr": 0.001,
+      "imitation_weight_rl": 10.0, "eps_start": 0.1, "eps_end": 0.02}),
+    ("+ induction rule", "imitate the tuned induction rule instead (mapping/induction_rule.py), its proposal in the "
+     "observation in place of reactive's",
+     {**LOCKSTEP, **WARM, "observation": "induction_hint", "demonstrator": "tuned_induction",
+      "warm_start_updates": 3000, "lr": 0.001, "imitation_weight_rl": 10.0, "eps_start": 0.1, "eps_end": 0.02}),
 )
 
 
@@ -59,11 +66,15 @@ def lever_config(settings: dict, episodes: int) -> TrainConfig:
     return default_train_config("large_scale").with_overrides(episodes=episodes, **settings)
 
 
-def lever_runs(runs: RunSet, episodes: int, seeds: list[int]) -> dict[tuple[str, int], Path]:
+def lever_runs(runs: RunSet, episodes: int, seeds: list[int], only: list[str] | None = None
+               ) -> dict[tuple[str, int], Path]:
+    """The runs of every lever (or of the ``only`` ones: by name or directory), registered in ``runs``."""
     sc = Scenario.load("large_scale")
     out = {}
     for name, _, settings in LEVERS:
         slug = name.strip("+ ").replace(" ", "_")
+        if only is not None and name not in only and slug not in only:
+            continue
         for s in seeds:
             out[name, s] = runs("drmarl", sc, lever_config(settings, episodes), s, runs.root / slug / f"seed{s}",
                                 group_selection="exhaustive", command=f"(levers) {name}")
@@ -246,18 +257,30 @@ def main(argv=None) -> int:
     p.add_argument("--before", default="runs/report/large_scale/seed_0/drmarl_cb",
                    help="a model trained the sequential way, tested on the same days for reference (skipped if absent)")
     p.add_argument("--qcb-seeds", default="0,1,2,3,4", help="simplified-floor seeds of the Q_CB comparison ('' : none)")
+    p.add_argument("--train-only", metavar="LEVER", action="append",
+                   help="train this lever's runs (its name or directory, e.g. induction_rule; repeatable) and stop: "
+                        "no measurement, nothing written to --out")
     add_engine_arguments(p)
     args = p.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
     runs = RunSet(Path(args.runs))
-    paths = lever_runs(runs, args.episodes, seeds)
+    known = [n for n, _, _ in LEVERS] + [n.strip("+ ").replace(" ", "_") for n, _, _ in LEVERS]
+    unknown = sorted(set(args.train_only or []) - set(known))
+    if unknown:
+        print(f"levers: error: --train-only {unknown[0]!r} is no lever (the levers: "
+              f"{', '.join(known[len(LEVERS):])})", file=sys.stderr)
+        return 2
+    paths = lever_runs(runs, args.episodes, seeds, args.train_only)
     qcb_seeds = [int(s) for s in args.qcb_seeds.split(",") if s]
-    qpaths = qcb_runs(runs, qcb_seeds) if qcb_seeds else {}
+    qpaths = qcb_runs(runs, qcb_seeds) if qcb_seeds and not args.train_only else {}
     try:
         runs.sweep("serial" if args.serial else "ray", args.ray_address, retrain=False, num_cpus=args.ray_cpus)
     except SweepError as exc:
         print(f"levers: error: {exc}", file=sys.stderr)
         return 1
+    if args.train_only:
+        print(f"trained {len(paths)} run(s) of {', '.join(args.train_only)} under {runs.root}")
+        return 0
     m = measure(paths, args.days, args.test_seed, Path(args.before) if args.before else None)
     q = measure_qcb(qpaths, args.days, args.test_seed) if qpaths else None
     out = Path(args.out)

@@ -4,10 +4,11 @@
     .venv/bin/python -m chute_mapper.reports.ship_models --scenario large_scale --choose runs/levers/*/seed*
 
 ``--choose`` applies the shipping rule (issue 10) to candidate model directories, on validation days only: every
-candidate is measured with ``deployment_check``; among those that beat the tuned reactive rule (lower mean AND
-lower worst group) the one with the lowest worst group is shipped; if none does, the one with the lowest worst
-group is shipped anyway, and its manifest (hence ``evaluate --model default`` and ``/mapper/info``) says that it
-does not beat the tuned rule. The manifest records every candidate's figures and the rule.
+candidate is measured with ``deployment_check``; among those that beat every tuned rule (reactive, and induction
+where the scenario has one: lower mean AND lower worst group) the one with the lowest worst group is shipped; if
+none does, among those that beat tuned reactive; if none does either, the one with the lowest worst group is
+shipped anyway, and its manifest (hence ``evaluate --model default`` and ``/mapper/info``) says which tuned rule it
+does not beat. The manifest records every candidate's figures and the rule.
 
 The shipped manifest keeps the training manifest (command, config, seed, code version, evaluation) and
 adds where it was copied from, the one command that trains it again from nothing, and its validation figures
@@ -22,7 +23,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from chute_mapper.learning.deployment import KEY, deployment_check
+from chute_mapper.learning.deployment import KEY, beats_every_tuned_rule, deployment_check
 from chute_mapper.learning.learned_policy import load_policy
 from chute_mapper.learning.model_io import WEIGHTS, load_model, read_manifest, save_manifest
 from chute_mapper.learning.training.train import summary
@@ -50,8 +51,9 @@ def ship(runs: Path, scenario: str, seed: int = 0) -> Path:
     return recheck(scenario)
 
 
-RULE = ("validation days only: among the candidates that beat tuned reactive (lower mean and lower worst group), "
-        "the lowest worst group; if none does, the lowest worst group, shipped with the warning")
+RULE = ("validation days only: among the candidates that beat every tuned rule (lower mean and lower worst group), "
+        "else among those that beat tuned reactive, the lowest worst group; if none does, the lowest worst group, "
+        "shipped with the warning")
 
 
 def choose(scenario: str, candidates: list[Path], days: int = 2) -> tuple[Path, list[dict]]:
@@ -61,8 +63,10 @@ def choose(scenario: str, candidates: list[Path], days: int = 2) -> tuple[Path, 
     for c in candidates:
         check = deployment_check(sc, c, days)
         rows.append({"path": str(c), "mean": check["model"]["mean"], "worst": check["model"]["worst"],
-                     "beats_tuned_reactive": check["beats_tuned_reactive"]})
-    pool = [r for r in rows if r["beats_tuned_reactive"]] or rows
+                     "beats_tuned_reactive": check["beats_tuned_reactive"],
+                     "beats_every_tuned_rule": beats_every_tuned_rule(check)})
+    pool = ([r for r in rows if r["beats_every_tuned_rule"]] or [r for r in rows if r["beats_tuned_reactive"]]
+            or rows)
     best = min(pool, key=lambda r: (r["worst"], r["mean"]))
     return Path(best["path"]), rows
 
@@ -112,9 +116,11 @@ def main(argv=None) -> int:
         else:
             path = recheck(sc) if args.recheck else ship(Path(args.runs), sc)
         check = read_manifest(path).extra[KEY]
-        verdict = "beats" if check["beats_tuned_reactive"] else "does NOT beat"
         done = "checked" if args.recheck else "shipped"
-        print(f"{done} {path}: {verdict} the tuned reactive rule on validation days")
+        for flag, rule in (("beats_tuned_reactive", "reactive"), ("beats_tuned_induction", "induction")):
+            if flag in check:
+                verdict = "beats" if check[flag] else "does NOT beat"
+                print(f"{done} {path}: {verdict} the tuned {rule} rule on validation days")
     return 0
 
 

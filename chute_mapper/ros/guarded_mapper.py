@@ -19,6 +19,10 @@ monitor and the guard").
 * **Order.** In process the decision of step t + 1 sees the induction of step t. Over DDS the two come on
   different topics, so ``waits_for_induction`` says when a state should wait for it (at most ``INDUCTION_WAIT_S``):
   only while the guard could still take over and exactly that induction is missing.
+* **Induction in the observation.** A model whose observation set has the previous step's new packages
+  (``learning/observation.py``, ``induction``) needs step t - 1's induction to decide step t, guarded or not:
+  the state waits for it as above, and if it does not come within ``INDUCTION_WAIT_S`` the model decides with
+  zeros there (counted in the day report's ``induction_missing``, warned about once a day).
 * **Out.** What the node publishes is queued in ``outbox`` (``drain``): a ``ShiftRow`` per monitored step
   (``mapper/shift``), an ``Announcement`` per switch (``mapper/info``), a ``DayRecord`` per day
   (``mapper/day_report``: the day's switch count and guard record).
@@ -27,9 +31,11 @@ monitor and the guard").
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping
+
+import numpy as np
 
 from chute_mapper.learning.learned_policy import Decision, VDNPolicy
 from chute_mapper.learning.monitor_io import load_monitor
@@ -100,7 +106,8 @@ class GuardedMapper:
     def _new_day(self) -> None:
         self.reported = False
         self.last_step = -1  # the last step heard today (state or induction)
-        self.observed = self.decisions = self.guard_decisions = 0
+        self.observed = self.decisions = self.guard_decisions = self.induction_missing = 0
+        self.arrived: tuple[int, np.ndarray] | None = None  # today's latest induction: (step, new packages)
 
     # ------------------------------------------------------------------ what the node asks
     def monitor_info(self) -> dict[str, Any]:
@@ -122,10 +129,22 @@ class GuardedMapper:
     def guard_active(self) -> bool:
         return self.guarded is not None and self.guarded.active is not self.policy
 
+    @property
+    def needs_induction(self) -> bool:
+        """The model's observation has the previous step's induction (it decides nothing well without it)."""
+        return self.policy.observation.needs_induction
+
+    def _has_induction(self, day: int, step: int) -> bool:
+        return self.day == day and self.arrived is not None and self.arrived[0] == step
+
     def waits_for_induction(self, day: int, step: int) -> bool:
-        """Should the state of (day, step) wait for an induction before it is decided? Yes when the guard could
-        still take over today and only step - 1's induction is missing, and at the first state of a new day while
-        the previous day's last induction is missing (its day report would be incomplete)."""
+        """Should the state of (day, step) wait for an induction before it is decided? Yes when the model's
+        observation needs step - 1's induction and it has not come; when the guard could still take over today and
+        only step - 1's induction is missing; and at the first state of a new day while the previous day's last
+        induction is missing (its day report would be incomplete)."""
+        if self.needs_induction and step > 0 and (self.day is None or day >= self.day) \
+                and not self._has_induction(day, step - 1):
+            return True
         if self.day is not None and day > self.day:
             return step == 0 and not self.reported and self.last_step == self.cfg.n_steps - 1
         g = self.guarded
@@ -137,6 +156,8 @@ class GuardedMapper:
         time is ``solve_ms``; ``qnet_ms`` 0). A state of an earlier day is decided by the model (the sim ignores
         the answer as stale)."""
         today = self._enter(day)
+        if self.needs_induction:
+            obs = replace(obs, arrived_last=self._arrived_before(day, step))
         if not today or not self.guard_active:
             decision = self.policy.decide(obs)
         else:
@@ -148,6 +169,16 @@ class GuardedMapper:
             self.decisions += 1
             self.last_step = max(self.last_step, step)
         return decision
+
+    def _arrived_before(self, day: int, step: int) -> np.ndarray:
+        """Step - 1's new packages for the observation (zeros at step 0, and, counted, when it never came)."""
+        if step > 0 and self._has_induction(day, step - 1):
+            return self.arrived[1]
+        if step > 0 and day == self.day:
+            self.induction_missing += 1
+            self._warn_once("induction missing", f"step {step}: the induction of step {step - 1} did not come within "
+                            f"{INDUCTION_WAIT_S * 1e3:.0f} ms; the model decides with zeros for it")
+        return np.zeros(self.cfg.n_destinations, dtype=np.int64)
 
     def on_induction(self, msg) -> None:
         """A ``floor/induction`` message: feed the monitor, queue its reading (and a switch, a day's report)."""
@@ -163,6 +194,9 @@ class GuardedMapper:
             return
         self.last_step = max(self.last_step, step)
         self.observed += 1
+        arrived = np.asarray(table["arrived"], dtype=np.int64)
+        if arrived.shape == (self.cfg.n_destinations,) and (self.arrived is None or step > self.arrived[0]):
+            self.arrived = (step, arrived)
         if self.guarded is not None:
             before = self.guarded.last_reading
             self.guarded.observe_induction(step, table["arrived"])
@@ -227,6 +261,8 @@ class GuardedMapper:
         stamp = T.step_time_ns(date, self.last_step + 1, self.cfg.step_minutes) if date is not None else 0
         values = {"day": self.day, "date": date.isoformat() if date is not None else None, "guard": self.guard_used,
                   "monitor": "off" if self.guarded is None else "on", **rep, "steps_observed": self.observed,
-                  "decisions": self.decisions, "guard_decisions": self.guard_decisions, "complete": complete}
+                  "decisions": self.decisions, "guard_decisions": self.guard_decisions,
+                  **({"induction_missing": self.induction_missing} if self.needs_induction else {}),
+                  "complete": complete}
         self.outbox.append(DayRecord(values, stamp))
         self.reported = True

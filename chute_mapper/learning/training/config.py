@@ -57,13 +57,16 @@ class TrainConfig:
     grad_clip: float = 10.0
     worst_case: Literal["reward", "return"] = "reward"  # what DRMARL minimises over groups (eq. 13 / eq. 17)
     torch_threads: int = 1
-    # learning/observation.py: paper (Section 3.1(c)) or reactive_hint (plus the tuned reactive rule's proposal)
-    observation: Literal["paper", "reactive_hint"] = "paper"
+    # learning/observation.py: paper (Section 3.1(c)), reactive_hint (plus the tuned reactive rule's proposal),
+    # induction (plus the previous step's new packages, from floor/induction) or induction_hint (paper, the previous
+    # step's new packages and the tuned induction rule's proposal)
+    observation: Literal["paper", "reactive_hint", "induction", "induction_hint"] = "paper"
     n_envs: int = 1  # days simulated in lockstep: one network forward and one batched integer program per step
     # warm start (issue 10, "start from the heuristic"): days of the tuned reactive rule put into the buffer
     # before the first episode, and gradient steps on them (TD loss plus DQfD's large-margin imitation loss)
     warm_start_days: int = 0
     warm_start_updates: int = 0
+    demonstrator: Literal["tuned_reactive", "tuned_induction"] = "tuned_reactive"  # the rule those days run
     imitation_margin: float = 0.1  # in scaled reward units: how far the rule's action must lead every other
     imitation_weight: float = 1.0
     # DQfD keeps the large-margin loss on during RL: each update adds this weight of it on a batch of the warm

@@ -26,9 +26,8 @@ from chute_mapper.learning.training.groups import GroupSelector
 from chute_mapper.learning.training.learner import VDNLearner
 from chute_mapper.learning.training.replay import Transition, transition_buffer
 from chute_mapper.learning.training.resume import RunState, load_checkpoint, save_checkpoint
-from chute_mapper.mapping.baselines import ReactivePolicy
+from chute_mapper.mapping.baselines import make_baseline
 from chute_mapper.mapping.evaluation import evaluate, summarise
-from chute_mapper.mapping.tuning import load_tuned
 from sim_node.floor import DayMetrics, Floor
 from sim_node.scenario import Scenario
 from sim_node.seeds import VALIDATION_SEED
@@ -190,16 +189,28 @@ def _run_days(parts: dict, scenario: Scenario, cfg: TrainConfig, seed: int, ep: 
 
 
 def warm_start(parts: dict, scenario: Scenario, cfg: TrainConfig, seed: int, groups: list[int]) -> float:
-    """Issue 10's "start from the heuristic": ``cfg.warm_start_days`` days of the tuned reactive rule (training
+    """Issue 10's "start from the heuristic": ``cfg.warm_start_days`` days of ``cfg.demonstrator`` (training
     seeds of their own, cycling through ``groups``) go into the buffer, then ``cfg.warm_start_updates`` gradient
     steps on them with the imitation loss; the checkpoint after it is a candidate for selection. Seconds taken."""
     if not cfg.warm_start_days:
         return 0.0
     t0 = time.perf_counter()
+    for tr in demonstrations(scenario, cfg, seed, groups, parts["controller"].observation, parts["floors"][0]):
+        parts["buffer"].add(tr)
+        parts["demos"].add(tr)
+    for _ in range(cfg.warm_start_updates):
+        parts["learner"].update(parts["buffer"].sample(cfg.batch_size), imitation=cfg.imitation_weight)
+    eval_s = parts["best"].evaluate(parts["net"], -1, parts["best"].warm_row) if parts["best"].eval_groups else 0.0
+    return time.perf_counter() - t0 - eval_s
+
+
+def demonstrations(scenario: Scenario, cfg: TrainConfig, seed: int, groups: list[int], obs_set: Observation,
+                   floor: Floor | None = None):
+    """The warm start's transitions: ``cfg.warm_start_days`` days of ``cfg.demonstrator`` (seeds
+    ``[seed, WARM_SEED_TAG, d]``, groups in turn), in the network's features, rewards scaled as in training."""
     fcfg, scale = scenario.config.floor, reward_scale(scenario)
-    obs_set = parts["controller"].observation
-    rule = ReactivePolicy(fcfg, load_tuned(scenario.name), name="reactive (tuned)")
-    floor = parts["floors"][0]
+    rule = make_baseline(cfg.demonstrator, fcfg, scenario=scenario.name)
+    floor = floor or scenario.floor()
     for d in range(cfg.warm_start_days):
         obs = floor.reset([seed, WARM_SEED_TAG, d], groups[d % len(groups)])
         feats = obs_set.features(obs)
@@ -209,14 +220,8 @@ def warm_start(parts: dict, scenario: Scenario, cfg: TrainConfig, seed: int, gro
             obs = floor.observe()
             feats2 = obs_set.features(obs)
             kept = np.where(out.released, 0, a)
-            tr = Transition(feats, a, out.rewards * scale, feats2, obs.budget, floor.done, floor.group, kept)
-            parts["buffer"].add(tr)
-            parts["demos"].add(tr)
+            yield Transition(feats, a, out.rewards * scale, feats2, obs.budget, floor.done, floor.group, kept)
             feats = feats2
-    for _ in range(cfg.warm_start_updates):
-        parts["learner"].update(parts["buffer"].sample(cfg.batch_size), imitation=cfg.imitation_weight)
-    eval_s = parts["best"].evaluate(parts["net"], -1, parts["best"].warm_row) if parts["best"].eval_groups else 0.0
-    return time.perf_counter() - t0 - eval_s
 
 
 def _parts(scenario: Scenario, cfg: TrainConfig, selector: GroupSelector, seed: int,

@@ -11,7 +11,7 @@ from __future__ import annotations
 import datetime as dt
 import sys
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -121,7 +121,9 @@ def transitions(data: RecordedData, reward_scale: float, observation: Observatio
         T = cfg.n_steps
         if any(t not in d.states for t in range(T)):
             continue  # states were not recorded for this day
-        feats = [observation_from_table(d.states[t], cfg) for t in range(T)]
+        zero = np.zeros(cfg.n_destinations, dtype=np.int64)
+        feats = [replace(observation_from_table(d.states[t], cfg),  # floor/induction of step t - 1
+                                     arrived_last=d.arrivals[t - 1] if t else zero) for t in range(T)]
         for t in range(T):
             a = d.applied[t]
             r = agent_rewards(d.recirculated[t], a, cfg.chute_cost) * reward_scale
