@@ -20,6 +20,7 @@ from tqdm import tqdm
 from chute_mapper.learning.model_io import ModelError, resolve_model
 from chute_mapper.mapping.baselines import BASELINES, ForecastStaticPolicy, forecast_distribution, make_baseline
 from chute_mapper.mapping.evaluation import format_table
+from chute_mapper.mapping.guard import GUARDS
 from chute_mapper.mapping.runner import RunResult, simulate
 from sim_node.arguments import OneLineParser, argument, int_list
 from sim_node.config import DEFAULT_SCENARIO, SCENARIO_HELP, ConfigError
@@ -736,7 +737,7 @@ def _add_evaluate_parser(sub) -> None:
     e.add_argument("--out", type=argument(str, directory_path), help="directory for evaluation.csv and the PNG plots")
     e.add_argument("--json", action="store_true")
     e.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    e.add_argument("--guard", default="off", choices=("off", "reactive", "tuned_reactive"),
+    e.add_argument("--guard", default="off", choices=GUARDS,
                    help="guard each --model with its shift monitor: once the monitor flags a day as outside the "
                         "model's training set, this rule maps the rest of the day (the model directory needs its "
                         "calibration: chute-mapper shift-calibrate). Default off, so that the numbers of earlier "

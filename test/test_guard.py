@@ -109,10 +109,11 @@ def test_guard_off_monitors_and_never_switches(simplified, monitor):
 
 def test_guards_are_the_baselines(simplified):
     cfg = simplified.config.floor
-    assert GUARDS == ("off", "reactive", "tuned_reactive")
+    assert GUARDS == ("off", "reactive", "tuned_reactive", "tuned_induction")
     assert make_guard("off", cfg) is None and make_guard("reactive", cfg).name == "reactive"
     assert make_guard("tuned_reactive", cfg, "simplified").params == load_tuned("simplified")
-    with pytest.raises(ValueError, match="guard 'static' is not one of off, reactive, tuned_reactive"):
+    assert make_guard("tuned_induction", cfg, "simplified").params == load_tuned("simplified", rule="induction")
+    with pytest.raises(ValueError, match="guard 'static' is not one of off, reactive, tuned_reactive, tuned_induction"):
         make_guard("static", cfg)
 
 
@@ -179,3 +180,23 @@ def test_designed_shifts_are_what_they_say(large_scale):
 
 def test_per_step_groups_have_no_earlier_wave(simplified):
     assert [c.name for c in out_of_set_cases(simplified)] == ["surge", "grown"]
+
+
+def test_the_guard_default_is_the_best_rule_out_of_the_set_as_the_docs_quote_it():
+    """docs/topics.md quotes ``python -m chute_mapper.reports.guard_rules`` for the mapper's default guard."""
+    import re
+    from pathlib import Path
+
+    from chute_mapper.reports.guard_rules import measure
+    from chute_mapper.ros.params import MAPPER_PARAMS
+
+    m = measure(days=2, seed=901)
+    assert set(m["rules"]) == set(GUARDS) - {"off"}
+    best = min(m["rules"], key=lambda r: (m["rules"][r]["worst"], m["rules"][r]["mean"]))
+    assert MAPPER_PARAMS["guard"].default == best
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "topics.md").read_text()
+    quoted = re.search(r"([\d.]+) % mean on 2 days of each out-of-set distribution, seed 901, against ([\d.]+) % "
+                       r"for `tuned_reactive`", doc)
+    assert quoted is not None
+    assert float(quoted.group(1)) == round(100 * m["rules"][best]["mean"], 2)
+    assert float(quoted.group(2)) == round(100 * m["rules"]["tuned_reactive"]["mean"], 2)

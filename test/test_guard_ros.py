@@ -10,6 +10,7 @@ import time
 import pytest
 import yaml
 
+from chute_mapper.ros.params import MAPPER_PARAMS
 from conftest import DOMAIN
 from launch_scripts.processes import NodeProcess, ros_env
 
@@ -17,6 +18,7 @@ pytestmark = pytest.mark.ros  # about 10 s: not slow
 
 Y5 = "Y5 w01-13"
 SEED = 0
+GUARD = MAPPER_PARAMS["guard"].default  # the mapper runs with its default guard
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +55,7 @@ def _in_process(large_scale):
 
     cfg = large_scale.config.floor
     path = resolve_model("default", "large_scale")
-    policy = guarded(VDNPolicy.load(path, cfg), load_monitor(path, cfg), "tuned_reactive", cfg, "large_scale")
+    policy = guarded(VDNPolicy.load(path, cfg), load_monitor(path, cfg), GUARD, cfg, "large_scale")
     floor = Floor(cfg, GroupSet([out_of_set_distribution(large_scale, Y5)]))
     return run_day(floor, policy, 0, SEED, 0), policy.day_report()
 
@@ -70,7 +72,7 @@ def test_a_guarded_mapper_over_ros_switches_on_a_year_5_day_and_the_bag_shows_it
     # the day's record: the mapper's report next to the sim's metrics
     r = day.mapper_report
     assert r is not None and day.guard_switches == 1
-    assert (r["flagged_at"], r["guard_from"], r["guard"], r["complete"]) == (0, 1, "tuned_reactive", True)
+    assert (r["flagged_at"], r["guard_from"], r["guard"], r["complete"]) == (0, 1, GUARD, True)
     assert (r["decisions"], r["guard_decisions"], r["steps_observed"]) == (132, 131, 132)
     assert day.metrics["group_label"] == Y5 and day.metrics["induction"] == Y5 and day.metrics["fallback_steps"] == 0
     for k, v in want.to_dict().items():  # the guard decided from the same step as in process
@@ -96,5 +98,5 @@ def test_chute_mapper_shift_prints_the_mappers_recorded_switch(out_of_set_bag, c
     assert main(["shift", str(bag)]) == 0
     text = capsys.readouterr().out
     assert "day 0 (2025-01-06, group 0): flagged at step 0" in text
-    assert ("recorded by the mapper: guard tuned_reactive, flagged at step 0 (0:05), tuned_reactive mapped from "
+    assert (f"recorded by the mapper: guard {GUARD}, flagged at step 0 (0:05), {GUARD} mapped from "
             "step 1; 1 switch(es), 131 of 132 decisions by the guard") in text

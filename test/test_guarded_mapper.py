@@ -184,9 +184,10 @@ def test_a_scenario_without_tuned_knobs_is_guarded_by_the_plain_reactive_rule(la
 
 
 def test_the_guard_parameter_is_checked_and_read_only():
-    assert MAPPER_PARAMS["guard"].default == "tuned_reactive" and MAPPER_PARAMS["guard"].read_only
+    assert MAPPER_PARAMS["guard"].default == "tuned_induction" and MAPPER_PARAMS["guard"].read_only
     assert rejection(MAPPER_PARAMS, "guard", "reactive") is None
-    assert "must be one of off, reactive, tuned_reactive" in rejection(MAPPER_PARAMS, "guard", "always")
+    assert "must be one of off, reactive, tuned_reactive, tuned_induction" in rejection(MAPPER_PARAMS, "guard",
+                                                                                       "always")
     assert "read-only" in rejection(MAPPER_PARAMS, "guard", "off", at_startup=False)
 
 

@@ -67,3 +67,22 @@ def test_rebuilding_the_ablation_document_keeps_the_levers_section(tmp_path):
     levers.write(_measure([-0.01, -0.011, -0.012]), 200, tmp_path)
     rebuilt = keep_sections(doc, "# Learner settings\n\nnew ablation tables\n", [(levers.START, levers.END)])
     assert rebuilt.startswith("# Learner settings\n\nnew ablation tables\n") and "| lockstep |" in rebuilt
+
+
+def test_the_tuned_induction_rule_is_a_reference_of_its_own():
+    m = _measure([0.0, 0.001, 0.002])
+    rule = {"mean": 0.065, "worst": 0.09, "by_group": [0.09] * 21}
+    lv = m["levers"]["lockstep"]
+    lv["mean_minus_tuned_induction"] = levers._paired([s["mean"] - rule["mean"] for s in lv["seeds"]])
+    lv["worst_minus_tuned_induction"] = levers._paired([s["worst"] - rule["worst"] for s in lv["seeds"]])
+    for s in lv["seeds"]:
+        s["no_worse_than_tuned_induction"] = 2
+    m["tuned_induction"] = rule
+    verdict = levers._verdict(m)
+    assert "on the mean it beats tuned reactive" in verdict
+    assert "on the mean it loses to the tuned induction rule" in verdict
+    assert "worst group it loses to the tuned induction rule" in verdict
+    text = "\n".join(levers.markdown(m, 200))
+    assert "Tuned induction rule" in text and "mean 6.50, worst group 9.00" in text
+    row = next(line for line in text.splitlines() if line.startswith("| lockstep |"))
+    assert "| 2/2/2 |" in row and "| +6.50 ± 0.00 |" in row  # groups no worse than it; mean − tuned induction (points)

@@ -108,7 +108,9 @@ def test_the_in_set_day_is_monitored_and_never_handed_to_the_guard(lockstep_run)
     _, run_dir = lockstep_run
     (day,) = read_days(run_dir / "bag")
     r = day.mapper_report
-    assert day.guard_switches == 0 and r["monitor"] == "on" and r["guard"] == "tuned_reactive"
+    from chute_mapper.ros.params import MAPPER_PARAMS
+
+    assert day.guard_switches == 0 and r["monitor"] == "on" and r["guard"] == MAPPER_PARAMS["guard"].default
     assert r["flagged_at"] is None and r["guard_decisions"] == 0 and r["complete"] and r["steps_observed"] == 132
     assert sorted(day.shift) == list(range(132))
     assert all(int(t["flagged_since"][0]) == -1 and t["guarded"][0] == 0 for t in day.shift.values())

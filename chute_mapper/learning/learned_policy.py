@@ -45,6 +45,10 @@ class VDNPolicy(Policy):
         policy.manifest = m.manifest
         return policy
 
+    @property
+    def needs_induction(self) -> bool:
+        return self.observation.needs_induction
+
     def q_values(self, features: np.ndarray) -> np.ndarray:
         return q_values(self.net, features)
 

@@ -5,7 +5,8 @@
 
 * the monitor flags the day at the first step whose statistic exceeds its calibrated threshold
   (``ShiftReading.flagged_since``; at the calibrated rate ``alpha`` on in-set days);
-* from the next step on, for the rest of the day, ``guard`` decides (``reactive`` or ``tuned_reactive``);
+* from the next step on, for the rest of the day, ``guard`` decides (``reactive``, ``tuned_reactive`` or
+  ``tuned_induction``, mapping/induction_rule.py);
   there is no hysteresis: the flag is sticky for the day, as the monitor's ``flagged_since`` is, so a day
   switches at most once, and ``reset`` (the next day) hands the floor back to ``inner``;
 * ``guard`` None (``off``): the monitor runs and reports, ``inner`` decides all day.
@@ -29,7 +30,7 @@ from chute_mapper.mapping.shift import ShiftInputError, ShiftMonitor, ShiftReadi
 from sim_node.config import FloorConfig
 from sim_node.floor import FloorObservation
 
-GUARDS = ("off", "reactive", "tuned_reactive")
+GUARDS = ("off", "reactive", "tuned_reactive", "tuned_induction")
 
 
 class ShiftWarning(UserWarning):
@@ -124,8 +125,8 @@ class GuardedPolicy(Policy):
 
 
 def make_guard(name: str, cfg: FloorConfig, scenario: str | None = None) -> Policy | None:
-    """The guard policy ``name`` (one of ``GUARDS``) for floor ``cfg``; ``off`` is None. ``tuned_reactive`` needs
-    the scenario whose tuned knobs it uses."""
+    """The guard policy ``name`` (one of ``GUARDS``) for floor ``cfg``; ``off`` is None. The tuned ones need the
+    scenario whose tuned knobs they use."""
     from chute_mapper.mapping.baselines import make_baseline
 
     if name not in GUARDS:

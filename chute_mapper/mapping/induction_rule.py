@@ -67,6 +67,8 @@ def induction_action(obs: FloorObservation, cfg: FloorConfig, params: InductionP
 class InductionRulePolicy(Policy):
     """The induction rule; with tuned ``params`` it is ``induction (tuned)`` (mapping/tuning.py)."""
 
+    needs_induction = True
+
     def __init__(self, cfg: FloorConfig, params: InductionParams = PLAIN_INDUCTION, name: str | None = None):
         self.cfg = cfg
         self.params = params

@@ -21,6 +21,7 @@ from sim_node.floor import FloorObservation
 
 class Policy(abc.ABC):
     name: str = "policy"
+    needs_induction: bool = False  # act() reads ``obs.arrived_last`` (the previous step's floor/induction)
 
     def reset(self, seed, group: int | None = None) -> None:
         """Called at the start of each day; ``seed`` seeds any randomness the policy has.

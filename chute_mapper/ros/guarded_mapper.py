@@ -98,7 +98,7 @@ class GuardedMapper:
         try:
             return make_guard(guard, self.cfg, self.scenario.name)
         except ConfigError as exc:  # no tuned knobs for this scenario
-            if guard != "tuned_reactive":
+            if guard not in ("tuned_reactive", "tuned_induction"):
                 raise
             self.guard_used, self.guard_note = "reactive", f"{exc}: guarding with reactive instead"
             return make_guard("reactive", self.cfg)
@@ -131,8 +131,9 @@ class GuardedMapper:
 
     @property
     def needs_induction(self) -> bool:
-        """The model's observation has the previous step's induction (it decides nothing well without it)."""
-        return self.policy.observation.needs_induction
+        """The model's observation, or the guard (the induction rule), reads the previous step's induction."""
+        guard = self.guarded.guard if self.guarded is not None else None
+        return self.policy.needs_induction or (guard is not None and guard.needs_induction)
 
     def _has_induction(self, day: int, step: int) -> bool:
         return self.day == day and self.arrived is not None and self.arrived[0] == step

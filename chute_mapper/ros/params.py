@@ -35,9 +35,9 @@ MAPPER_PARAMS: dict[str, Param] = {
     "model": Param(SHIPPED_MODEL, "model directory, or default: the shipped model of the floor's scenario",
                    check=model_spec),
     "solver": Param("dp", "integer program solver: dp or ortools", check=one_of(*SOLVERS)),
-    "guard": Param("tuned_reactive", "the rule that maps the rest of a day the model's shift monitor flags as outside "
-                   "its training set: off (monitor and report only), reactive or tuned_reactive (reactive where the "
-                   "scenario has no tuned knobs)", check=one_of(*GUARDS)),
+    "guard": Param("tuned_induction", "the rule that maps the rest of a day the model's shift monitor flags as "
+                   "outside its training set: off (monitor and report only), reactive, tuned_reactive or "
+                   "tuned_induction (reactive where the scenario has no tuned knobs for it)", check=one_of(*GUARDS)),
     "torch_threads": Param(1, "threads of the Q' forward pass; takes effect at once", read_only=False,
                            check=at_least(1), constraints=">= 1"),
 }
