@@ -44,8 +44,29 @@ def test_a_stopped_run_resumes_to_the_same_model_and_curves(tmp_path, simplified
 def test_a_checkpoint_of_another_run_is_refused(tmp_path, simplified):
     with pytest.raises(Stop):
         resumable_run(simplified, _cfg(), tmp_path, stop_at=3)
-    with pytest.raises(ConfigError, match="another training run"):
+    with pytest.raises(ConfigError, match="another training run .*setting lr"):
         resumable_run(simplified, _cfg(lr=1e-2), tmp_path)
+
+
+def test_a_checkpoint_written_before_a_setting_existed_resumes_when_it_is_at_its_default(tmp_path, simplified):
+    """A setting added to TrainConfig later (here: demonstrator), at its default, changes nothing: the run resumes.
+    The same setting away from its default is another run."""
+    import json
+
+    from chute_mapper.learning.training.resume import identity_difference
+
+    with pytest.raises(Stop):
+        resumable_run(simplified, _cfg(), tmp_path, stop_at=5)
+    state = tmp_path / CHECKPOINT / "state.json"
+    meta = json.loads(state.read_text())
+    del meta["identity"]["config"]["demonstrator"]
+    state.write_text(json.dumps(meta))
+    whole = resumable_run(simplified, _cfg(), tmp_path / "whole")
+    resumed = resumable_run(simplified, _cfg(), tmp_path)
+    assert _weights(resumed.net) == _weights(whole.net)
+    now = {**meta["identity"], "config": {**meta["identity"]["config"], "demonstrator": "tuned_induction"}}
+    assert "setting demonstrator" in identity_difference(meta["identity"], now)
+    assert "seed" in identity_difference(meta["identity"], {**meta["identity"], "seed": 99})
 
 
 def test_a_kill_while_writing_leaves_the_previous_checkpoint(tmp_path, simplified, monkeypatch):

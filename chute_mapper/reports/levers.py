@@ -60,6 +60,10 @@ LEVERS: tuple[tuple[str, str, dict], ...] = (
      "observation in place of reactive's",
      {**LOCKSTEP, **WARM, "observation": "induction_hint", "demonstrator": "tuned_induction",
       "warm_start_updates": 3000, "lr": 0.001, "imitation_weight_rl": 10.0, "eps_start": 0.1, "eps_end": 0.02}),
+    ("+ lighter imitation", "the imitation loss during RL at weight 1 instead of 10, so RL can move further from "
+     "the rule",
+     {**LOCKSTEP, **WARM, "observation": "induction_hint", "demonstrator": "tuned_induction",
+      "warm_start_updates": 3000, "lr": 0.001, "imitation_weight_rl": 1.0, "eps_start": 0.1, "eps_end": 0.02}),
 )
 
 

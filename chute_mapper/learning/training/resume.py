@@ -121,6 +121,26 @@ def save_checkpoint(run_dir: Path, identity: dict, state: RunState, parts: dict[
     return final
 
 
+def identity_difference(saved: dict, now: dict) -> str | None:
+    """What tells the run that wrote a checkpoint from this one (None: the same run). A setting this code has and
+    the checkpoint's does not is the same run when it is at its default (it was added later and changes nothing)."""
+    from chute_mapper.learning.training.config import TrainConfig
+
+    defaults = TrainConfig().to_dict()
+    for key in sorted(set(saved) | set(now)):
+        if key == "config":
+            continue
+        if saved.get(key) != now.get(key):
+            return f"{key} {saved.get(key)!r} there, {now.get(key)!r} here"
+    a, b = saved.get("config") or {}, now.get("config") or {}
+    for key in sorted(set(a) | set(b)):
+        if key not in a and b[key] == defaults.get(key):
+            continue
+        if a.get(key, "(absent)") != b.get(key, "(absent)"):
+            return f"setting {key} {a.get(key, '(absent)')!r} there, {b.get(key, '(absent)')!r} here"
+    return None
+
+
 def load_checkpoint(run_dir: Path, identity: dict, parts: dict[str, Any]) -> RunState | None:
     """Restore ``parts`` in place from ``run_dir/checkpoint``; None if there is none. ConfigError if it was made
     by another run (other seed, settings or algorithm)."""
@@ -128,9 +148,11 @@ def load_checkpoint(run_dir: Path, identity: dict, parts: dict[str, Any]) -> Run
     if not (path / "state.json").is_file():
         return None
     meta = json.loads((path / "state.json").read_text())
-    if meta.get("format") != FORMAT or meta.get("identity") != json.loads(json.dumps(identity)):
-        raise ConfigError(f"{path} was written by another training run (other seed, settings or algorithm); "
-                          "remove it to train from the start")
+    differs = "its format" if meta.get("format") != FORMAT else identity_difference(
+        meta.get("identity") or {}, json.loads(json.dumps(identity)))
+    if differs:
+        raise ConfigError(f"{path} was written by another training run ({differs}); remove it to train from the "
+                          "start")
     t = load_file(str(path / "state.safetensors"))
     learner, best = parts["learner"], parts["best"]
     learner.net.load_state_dict(prefixed(t, "net."))
