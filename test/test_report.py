@@ -1,11 +1,53 @@
 """The results report end to end on the quick plan: every section, figure and claim is produced and reused."""
 
 import re
+from pathlib import Path
+from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
+from chute_mapper.mapping.evaluation import GroupResult
+from chute_mapper.reports import render_large, render_simplified
 from chute_mapper.reports.claims import paired, resolved
 from chute_mapper.reports.results import PLANS, build
+from chute_mapper.reports.shift_report import START
+
+ROOT = Path(__file__).resolve().parents[1]
+TUNED_RULES = ("reactive (tuned)", "induction (tuned)")
+INDUCTION_CLAIMS = ("DRMARL with Q_CB beats the tuned induction rule (mean and worst group)",
+                    "DRMARL (Q_CB) beats the tuned induction rule (mean and worst group)")
+
+
+def _tables(text: str) -> list[list[list[str]]]:
+    """Every Markdown table of ``text``: its rows, each a list of stripped cells (the header first)."""
+    tables, rows = [], []
+    for line in text.splitlines() + [""]:
+        if line.startswith("|"):
+            if not re.fullmatch(r"\|(-*\|)+", line.replace(" ", "")):
+                rows.append([c.strip() for c in line.strip().strip("|").split("|")])
+        elif rows:
+            tables, rows = tables + [rows], []
+    return tables
+
+
+def _assert_tuned_induction_wherever_tuned_reactive(text: str) -> int:
+    """Every table with a 'reactive (tuned)' column or row has an 'induction (tuned)' one with a number in it;
+    the number of such tables."""
+    found = 0
+    for rows in _tables(text):
+        head, first = rows[0], [r[0] for r in rows[1:]]
+        if TUNED_RULES[0] in head:
+            assert TUNED_RULES[1] in head, head
+            col = head.index(TUNED_RULES[1])
+            assert all(re.fullmatch(r"\d+\.\d+%?", r[col]) for r in rows[1:]), rows
+            found += 1
+        if TUNED_RULES[0] in first:
+            assert TUNED_RULES[1] in first, first
+            row = rows[1 + first.index(TUNED_RULES[1])]
+            assert re.match(r"-?\d+\.\d+%", row[1]), row
+            found += 1
+    return found
 
 
 @pytest.mark.slow
@@ -21,7 +63,10 @@ def test_quick_report_has_every_section_figure_and_verdict(tmp_path):
     figures = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
     assert len(figures) == 7 and all((out / f).stat().st_size > 1000 for f in figures)
     verdicts = re.findall(r"^\| [^|]+ \| (yes|\*\*no\*\*) \|", text, flags=re.M)
-    assert len(verdicts) == 16  # with one claim per floor against the tuned reactive rule
+    assert len(verdicts) == 18  # with one claim per floor against each tuned rule (reactive, induction)
+    assert all(f"| {claim} |" in text for claim in INDUCTION_CLAIMS)
+    # simplified: Table 1 and per group; large: Table 2, absolute numbers and outside the set
+    assert _assert_tuned_induction_wherever_tuned_reactive(text) == 5
     assert not re.search(r"\bnan\b", text, flags=re.I)  # every number is a measured one
     # a second build trains nothing: every run is reused
     log_lines = (runs / "report.log").read_text().count("trained ")
@@ -36,3 +81,39 @@ def test_paired_differences_decide_only_beyond_two_standard_errors():
     mu, se = paired([1.0, 9.0], [5.0, 5.0])
     assert mu == 0.0 and resolved(mu, se).startswith("not resolved")
     assert resolved(*paired([1.0], [2.0])) == "one seed: not tested"
+
+
+def test_results_md_has_the_tuned_induction_rule_wherever_it_has_the_tuned_reactive_rule():
+    text = (ROOT / "docs" / "results.md").read_text()
+    text = text[:text.index(START)] if START in text else text  # the shift section is another command's
+    assert _assert_tuned_induction_wherever_tuned_reactive(text) == 5
+    for claim in INDUCTION_CLAIMS:
+        assert re.search(rf"^\| {re.escape(claim)} \| (yes|\*\*no\*\*) \| mean [\d.]+% vs [\d.]+%, worst ", text,
+                         flags=re.M), claim
+
+
+def _verdict(lines: list[str], claim: str) -> str:
+    return next(line for line in lines if line.startswith(f"| {claim} |"))
+
+
+def test_the_tuned_induction_claims_need_both_the_mean_and_the_worst_group():
+    # simplified: DRMARL beats the induction rule on the mean only, the tuned reactive rule on both
+    s = {m: {"mean": 5.0, "worst": 9.0} for m in ("MARL", "DRMARL (random)", "DRMARL (exhaustive)",
+                                                  "MARL (group-specific)", "reactive", "static (mixture forecast)")}
+    s |= {"DRMARL (with Q_CB)": {"mean": 4.0, "worst": 8.0}, "reactive (tuned)": {"mean": 6.0, "worst": 9.0},
+          "induction (tuned)": {"mean": 5.0, "worst": 7.5}}
+    lines = render_simplified._claims(s, {"DRMARL (with Q_CB)": [1.0], "DRMARL (exhaustive)": [2.0]})
+    assert _verdict(lines, INDUCTION_CLAIMS[0]).endswith("| **no** | mean 4.00% vs 5.00%, worst 8.00% vs 7.50% |")
+    assert "| yes |" in _verdict(lines, "DRMARL with Q_CB beats the tuned reactive rule (mean and worst group)")
+
+    # large: recirculation rate per group of each policy; DRMARL beats the induction rule on both
+    rates = {m: [0.20, 0.22] for m in ("MARL (Year 4)", "DRMARL (random)", "DRMARL (exhaustive)", "reactive",
+                                       "reactive (tuned)", "static (own group's forecast)")}
+    rates |= {"DRMARL (with Q_CB)": [0.10, 0.12], "induction (tuned)": [0.11, 0.13]}
+    def results(r):
+        return [GroupResult("p", g + 1, "", [SimpleNamespace(recirculation_rate=x)]) for g, x in enumerate(r)]
+
+    data = SimpleNamespace(res={m: results(r) for m, r in rates.items()}, rel={"DRMARL (with Q_CB)": np.ones((2, 3))},
+                           gs_res=results([0.05, 0.05]), gs_groups=[0, 1])
+    line = _verdict(render_large._claims(data), INDUCTION_CLAIMS[1])
+    assert line.endswith("| yes | mean 11.00% vs 12.00%, worst 12.00% vs 13.00% |")

@@ -14,6 +14,7 @@ from chute_mapper.learning.training.cb import CBEvaluation, evaluate_cb
 from chute_mapper.learning.training.config import TrainConfig, default_train_config
 from chute_mapper.mapping.baselines import ForecastStaticPolicy, ReactivePolicy
 from chute_mapper.mapping.evaluation import GroupResult, evaluate
+from chute_mapper.mapping.induction_rule import InductionRulePolicy
 from chute_mapper.mapping.tuning import load_tuned
 from chute_mapper.reports.plan import Plan
 from chute_mapper.reports.runs import (
@@ -31,6 +32,12 @@ Curve = tuple[list[float], list[float]]
 SIMPLIFIED_METHODS = ("MARL", "DRMARL (random)", "DRMARL (with Q_CB)", "DRMARL (exhaustive)", "MARL (group-specific)")
 LARGE_TRAINING_ROWS = ("MARL (Year 4)", "MARL (all groups)", "DRMARL (random)", "DRMARL (with Q_CB)",
                        "DRMARL (exhaustive)", "MARL (group-specific), all its groups")
+TUNED_INDUCTION = "induction (tuned)"
+
+
+def tuned_induction(sc: Scenario) -> InductionRulePolicy:
+    """The induction rule with the knobs tuned for ``sc`` (the shipped file), as the report names it."""
+    return InductionRulePolicy(sc.config.floor, load_tuned(sc.name, rule="induction"), name=TUNED_INDUCTION)
 
 
 def group_rates(results: list[GroupResult]) -> np.ndarray:
@@ -104,12 +111,14 @@ def _evaluate_simplified_seed(sc: Scenario, base: TrainConfig, plan: Plan, paths
 
 
 def _simplified_baselines(sc: Scenario, plan: Plan) -> dict[str, list[GroupResult]]:
-    """The static plans (own forecast, mixture forecast) and the reactive rule on every group."""
+    """The static plans (own forecast, mixture forecast), the reactive rule (plain and tuned) and the tuned
+    induction rule on every group."""
     baselines = {
         "static (own group's forecast)": ForecastStaticPolicy(sc.config.floor, sc.groups, sc.years(), "group"),
         "static (mixture forecast)": ForecastStaticPolicy(sc.config.floor, sc.groups, sc.years(), "mixture"),
         "reactive": ReactivePolicy(sc.config.floor),
         "reactive (tuned)": ReactivePolicy(sc.config.floor, load_tuned(sc.name), name="reactive (tuned)"),
+        TUNED_INDUCTION: tuned_induction(sc),
     }
     floor, groups = sc.floor(), list(range(len(sc.groups)))
     return {n: evaluate(floor, p, groups, plan.test_days_simplified, [0], sc.groups.labels)
@@ -202,11 +211,13 @@ def _evaluate_large(sc: Scenario, plan: Plan, paths: dict[str, Path], gs_path: P
     res["reactive"] = evaluate(floor, ReactivePolicy(fcfg), groups, days, [0], labels)
     res["reactive (tuned)"] = evaluate(floor, ReactivePolicy(fcfg, load_tuned(sc.name), name="reactive (tuned)"),
                                        groups, days, [0], labels)
+    res[TUNED_INDUCTION] = evaluate(floor, tuned_induction(sc), groups, days, [0], labels)
     return res, gs_res
 
 
 def _outside_set(sc: Scenario, plan: Plan, paths: dict[str, Path]) -> tuple[list[str], dict[str, list[GroupResult]]]:
-    """The learners and the reactive rule on the distributions outside the ambiguity set (Fig. 8)."""
+    """The learners and the rules (reactive, plain and tuned; tuned induction) on the distributions outside the
+    ambiguity set (Fig. 8)."""
     outside = sc.history.out_of_set_distributions()
     osc = Scenario(sc.config, groups=GroupSet(outside))
     ofloor, groups = osc.floor(), list(range(len(outside)))
@@ -217,6 +228,8 @@ def _outside_set(sc: Scenario, plan: Plan, paths: dict[str, Path]) -> tuple[list
                                 osc.groups.labels)
     ores["reactive (tuned)"] = evaluate(ofloor, ReactivePolicy(sc.config.floor, load_tuned(sc.name)), groups,
                                         plan.test_days_large, [0], osc.groups.labels)
+    ores[TUNED_INDUCTION] = evaluate(ofloor, tuned_induction(sc), groups, plan.test_days_large, [0],
+                                     osc.groups.labels)
     return [dist.name for dist in outside], ores
 
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from chute_mapper.mapping.evaluation import summarise
 from chute_mapper.reports.claims import claims_table
-from chute_mapper.reports.compute import LargeResults, group_rates
+from chute_mapper.reports.compute import TUNED_INDUCTION, LargeResults, group_rates
 from chute_mapper.reports.paper import PAPER_TABLE2, PAPER_TABLE3
 from chute_mapper.reports.plots import bars_by_group, lines
 
@@ -17,6 +17,7 @@ Y4, ALL, CB = "MARL (Year 4)", "MARL (all groups)", "DRMARL (with Q_CB)"
 RANDOM, EXH = "DRMARL (random)", "DRMARL (exhaustive)"
 STATIC_OWN = "static (own group's forecast)"
 TUNED = "reactive (tuned)"
+INDUCTION = TUNED_INDUCTION  # "induction (tuned)"
 
 
 def _worst(data: LargeResults, m: str) -> float:
@@ -98,13 +99,14 @@ def _fig8(data: LargeResults) -> list[str]:
     L = ["### Fig. 8 analog: distributions outside the ambiguity set", "",
          "The four Year-5 distributions (docs/model.md): recirculation rate % and DRMARL's reduction against two MARL "
          "policies, one trained inside the set (all 21 groups) and one trained on Year 4:", "",
-         "| distribution | MARL (Year 4) | MARL (all groups) | DRMARL (with Q_CB) | reactive | reactive (tuned) "
+         f"| distribution | MARL (Year 4) | MARL (all groups) | DRMARL (with Q_CB) | reactive | {TUNED} | {INDUCTION} "
          "| reduction vs MARL (Year 4) | vs MARL (all groups) |",
-         "|---|---|---|---|---|---|---|---|"]
+         "|---|---|---|---|---|---|---|---|---|"]
     for k, name in enumerate(data.outside):
-        a, b, c, rv, tv = (data.ores[m][k].mean("recirculation_rate") for m in (Y4, ALL, CB, "reactive", TUNED))
+        a, b, c, rv, tv, iv = (data.ores[m][k].mean("recirculation_rate")
+                               for m in (Y4, ALL, CB, "reactive", TUNED, INDUCTION))
         L.append(f"| {name} | {100 * a:.2f} | {100 * b:.2f} | {100 * c:.2f} | {100 * rv:.2f} | {100 * tv:.2f} | "
-                 f"{100 * (a - c) / a:.1f}% | {100 * (b - c) / b:.1f}% |")
+                 f"{100 * iv:.2f} | {100 * (a - c) / a:.1f}% | {100 * (b - c) / b:.1f}% |")
     return L
 
 
@@ -163,6 +165,9 @@ def _claims(data: LargeResults) -> list[str]:
         ("DRMARL (Q_CB) beats the tuned reactive rule (mean and worst group)",
          mean(CB) < mean(TUNED) and worst(CB) < worst(TUNED),
          f"mean {mean(CB):.2f}% vs {mean(TUNED):.2f}%, worst {worst(CB):.2f}% vs {worst(TUNED):.2f}%"),
+        ("DRMARL (Q_CB) beats the tuned induction rule (mean and worst group)",
+         mean(CB) < mean(INDUCTION) and worst(CB) < worst(INDUCTION),
+         f"mean {mean(CB):.2f}% vs {mean(INDUCTION):.2f}%, worst {worst(CB):.2f}% vs {worst(INDUCTION):.2f}%"),
         ("DRMARL (Q_CB) beats the static plan (own forecast, mean)", mean(CB) < mean(STATIC_OWN),
          f"{mean(CB):.2f}% vs {mean(STATIC_OWN):.2f}%"),
     ])

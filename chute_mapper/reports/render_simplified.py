@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from chute_mapper.reports.claims import claims_table, paired, resolved
-from chute_mapper.reports.compute import SIMPLIFIED_METHODS, SimplifiedResults, group_rates
+from chute_mapper.reports.compute import SIMPLIFIED_METHODS, TUNED_INDUCTION, SimplifiedResults, group_rates
 from chute_mapper.reports.paper import PAPER_TABLE1
 from chute_mapper.reports.plots import bars_by_group, lines
 
@@ -143,6 +143,11 @@ def _claims(s: dict[str, dict], walls: dict[str, list[float]]) -> list[str]:
          and w("DRMARL (with Q_CB)") < s["reactive (tuned)"]["worst"],
          f"mean {s['DRMARL (with Q_CB)']['mean']:.2f}% vs {s['reactive (tuned)']['mean']:.2f}%, worst "
          f"{w('DRMARL (with Q_CB)'):.2f}% vs {s['reactive (tuned)']['worst']:.2f}%"),
+        ("DRMARL with Q_CB beats the tuned induction rule (mean and worst group)",
+         s["DRMARL (with Q_CB)"]["mean"] < s[TUNED_INDUCTION]["mean"]
+         and w("DRMARL (with Q_CB)") < s[TUNED_INDUCTION]["worst"],
+         f"mean {s['DRMARL (with Q_CB)']['mean']:.2f}% vs {s[TUNED_INDUCTION]['mean']:.2f}%, worst "
+         f"{w('DRMARL (with Q_CB)'):.2f}% vs {s[TUNED_INDUCTION]['worst']:.2f}%"),
         ("DRMARL with Q_CB beats the static plan made without knowing the group (worst group)",
          w("DRMARL (with Q_CB)") < s["static (mixture forecast)"]["worst"],
          f"{w('DRMARL (with Q_CB)'):.2f}% vs {s['static (mixture forecast)']['worst']:.2f}%"),
