@@ -86,3 +86,10 @@ def test_the_tuned_induction_rule_is_a_reference_of_its_own():
     assert "Tuned induction rule" in text and "mean 6.50, worst group 9.00" in text
     row = next(line for line in text.splitlines() if line.startswith("| lockstep |"))
     assert "| 2/2/2 |" in row and "| +6.50 ± 0.00 |" in row  # groups no worse than it; mean − tuned induction (points)
+
+
+def test_train_only_names_an_unknown_lever(capsys, tmp_path):
+    assert levers.main(["--runs", str(tmp_path), "--train-only", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert "--train-only 'nope' is no lever" in err and "induction_rule" in err and "lighter_imitation" in err
+    assert not any(tmp_path.iterdir())  # nothing trained, nothing written
