@@ -1,6 +1,6 @@
 """Issue 11's evaluation: the shift monitor's false alarms and detections, and the guarded mapper's recirculation.
 
-Rebuild (about 6 minutes on 2 busy cores):
+Rebuild (about 3-5 minutes on 2 busy cores):
     .venv/bin/python -m chute_mapper.reports.shift_report --out docs
 
 On the large floor with the shipped default model and the monitor it carries (its 21 training groups and its
@@ -10,8 +10,8 @@ cached calibration, ``chute-mapper shift-calibrate``):
   draws a group's day, on seeds used for nothing else;
 * detection on days outside the set: the history's Year 5 and the designed shifts (mapping/shift_cases.py):
   the share of days flagged, the share flagged within 2 hours, the median time of the flag;
-* recirculation of the unguarded model, the model guarded by the reactive rule and by the tuned reactive rule,
-  and both rules, on the same in-set and out-of-set days;
+* recirculation of the unguarded model, the model guarded by each rule of ``mapping.guard.GUARDS`` (reactive,
+  tuned reactive, tuned induction), and each of those rules alone, on the same in-set and out-of-set days;
 * the recorded history (bags/history, read only) and synthetic-history days with weekends: the known limitation,
   and the same measurements with a calibration on noisy in-set days (``InSetDays.day_noise`` = the history's
   day-to-day noise).
@@ -37,10 +37,11 @@ from chute_mapper.learning.model_io import resolve_model
 from chute_mapper.learning.monitor_io import load_monitor
 from chute_mapper.mapping.baselines import make_baseline
 from chute_mapper.mapping.evaluation import GroupResult, evaluate, evaluate_distributions
-from chute_mapper.mapping.guard import guarded
+from chute_mapper.mapping.guard import GUARDS, guarded
 from chute_mapper.mapping.shift import InSetDays, ShiftMonitor, calibrate, in_set_day
 from chute_mapper.mapping.shift_cases import DESCRIPTIONS, out_of_set_cases
 from chute_mapper.reports.sections import write_section
+from chute_mapper.ros.params import MAPPER_PARAMS
 from sim_node.scenario import Scenario
 
 COMMAND = ".venv/bin/python -m chute_mapper.reports.shift_report --out docs"
@@ -48,6 +49,21 @@ START, END = "<!-- shift:start -->", "<!-- shift:end -->"
 SEED = 920001  # the report's days: never a training, validation, test-table or calibration day
 GOAL_HOURS = 2.0
 ROOT = Path(__file__).resolve().parents[2]
+GUARD_RULES = tuple(g for g in GUARDS if g != "off")  # every guard, and the rule it hands a flagged day to
+
+
+def rule_key(guard: str) -> str:
+    """The report's name of a guard's rule alone: ``tuned_induction`` -> ``tuned induction``."""
+    return guard.replace("_", " ")
+
+
+def guarded_key(guard: str) -> str:
+    return f"guarded ({guard})"
+
+
+def policy_names() -> list[str]:
+    """The policies the report measures, in its table's order: unguarded, guarded by each guard, each rule alone."""
+    return ["unguarded", *map(guarded_key, GUARD_RULES), *map(rule_key, GUARD_RULES)]
 
 
 def _log(msg: str) -> None:
@@ -128,10 +144,11 @@ def _policies(scenario: Scenario, model: Path, monitor: ShiftMonitor) -> dict:
     cfg = scenario.config.floor
     inner = load_policy(model, cfg)
     out = {"unguarded": inner}
-    for guard in ("reactive", "tuned_reactive"):
-        out[f"guarded ({guard})"] = guarded(load_policy(model, cfg), monitor, guard, cfg, scenario.name)
-    out["reactive"] = make_baseline("reactive", cfg)
-    out["tuned reactive"] = make_baseline("tuned_reactive", cfg, scenario=scenario.name)
+    for guard in GUARD_RULES:
+        out[guarded_key(guard)] = guarded(load_policy(model, cfg), monitor, guard, cfg, scenario.name)
+    for guard in GUARD_RULES:
+        out[rule_key(guard)] = make_baseline(guard, cfg, scenario=scenario.name)
+    assert list(out) == policy_names()
     return out
 
 
@@ -313,22 +330,93 @@ def _summary_lines(m: dict) -> list[str]:
     return [*rows, ""]
 
 
-def _against_the_rules(m: dict) -> list[str]:
-    """What the issue's comparison leaves out: the tuned rule alone, and the guarded mapper against its own guard."""
-    rec = m["recirculation"]
-    t_out, t_in = _out_in(rec, "tuned reactive")
+def _guards(rec: dict) -> list[str]:
+    return [n for n in rec if n.startswith("guarded (")]
+
+
+def _rule_of(guarded_name: str) -> str:
+    """``guarded (tuned_reactive)`` -> ``tuned reactive``: the key of that guard's rule alone."""
+    return rule_key(guarded_name[len("guarded ("):-1])
+
+
+def _called(name: str) -> str:
+    """A policy's name in a sentence."""
+    if name == "unguarded":
+        return "the unguarded model"
+    return name if name.startswith("guarded (") else f"the {name} rule alone"
+
+
+def _and(names: list[str]) -> str:
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
+def _best(rec: dict, names: list[str], side: str) -> tuple[list[str], float]:
+    """The policies of ``names`` with the lowest mean rate on ``side`` (ties at the table's 2 decimals), and it."""
+    pct = {n: round(100 * _mean(rec[n][side]), 2) for n in names}
+    low = min(pct.values())
+    return [n for n in names if pct[n] == low], low
+
+
+def _best_lines(rec: dict) -> list[str]:
+    names = list(rec)
+    out_best, out_v = _best(rec, names, "out_of_set")
+    in_best, in_v = _best(rec, names, "in_set")
     un_out, un_in = _out_in(rec, "unguarded")
-    lines = [f"- The tuned reactive rule alone is the best policy here on both sides: {100 * t_out:.2f} out of the set "
-             f"and {100 * t_in:.2f} in it, against the unguarded model's {100 * un_out:.2f} and {100 * un_in:.2f} "
-             "(the shipped model's manifest says so too: it does not beat the tuned rule on validation days)."]
-    for g, rule in (("guarded (reactive)", "reactive"), ("guarded (tuned_reactive)", "tuned reactive")):
-        d = 100 * (_out_in(rec, g)[0] - _out_in(rec, rule)[0])
-        steps = [s for r in rec[g]["out_of_set"].values() for s in r.get("guard_from", [])]
-        when = f"from step {int(np.median(steps))} in the median" if steps else "on no day"
-        lines.append(f"- Out of the set, {g} is {d:+.2f} points against its guard alone, though the guard takes "
-                     f"over {when}: the chutes the model assigned before the flag stay assigned until the "
-                     "destination's departure (or a full vehicle) frees them; an action only adds chutes.")
-    guards = [g for g in rec if g.startswith("guarded")]
+    both = [n for n in out_best if n in in_best]
+    if both:
+        ties = [n for n in in_best if n not in both]
+        who = _and([_called(n) for n in both])
+        line = (f"- {who[0].upper()}{who[1:]} "
+                f"{'is' if len(both) == 1 else 'are'} the best policy here on both sides: {out_v:.2f} out of the set "
+                f"and {in_v:.2f} in it"
+                + (f" (in the set as good as {_and([_called(n) for n in ties])})" if ties else "")
+                + ("." if "unguarded" in both else
+                   f", against the unguarded model's {100 * un_out:.2f} out of the set." if "unguarded" in ties else
+                   f", against the unguarded model's {100 * un_out:.2f} and {100 * un_in:.2f}."))
+    else:
+        line = (f"- Out of the set the best policy here is {_and([_called(n) for n in out_best])} ({out_v:.2f}), "
+                f"in the set {_and([_called(n) for n in in_best])} ({in_v:.2f}); the unguarded model: "
+                f"{100 * un_out:.2f} out of the set and {100 * un_in:.2f} in it.")
+    rules = [n for n in names if n != "unguarded" and not n.startswith("guarded (")]
+    r_out, r_out_v = _best(rec, rules, "out_of_set")
+    r_in, r_in_v = _best(rec, rules, "in_set")
+    others = ", ".join(f"{n} {100 * _mean(rec[n]['out_of_set']):.2f}" for n in rules if n not in r_out)
+    rule_names = _and([f"the {n} rule" for n in r_out])
+    verb = "is" if len(r_out) == 1 else "are"
+    rest = f"; out of the set {others}" if others else ""
+    if r_out == r_in:
+        line2 = (f"- Of the {len(rules)} rules alone, {rule_names} {verb} the best on both sides ({r_out_v:.2f} out "
+                 f"of the set, {r_in_v:.2f} in it{rest}).")
+    else:
+        line2 = (f"- Of the {len(rules)} rules alone, {rule_names} {verb} the best out of the set "
+                 f"({r_out_v:.2f}{rest}) and {_and([f'the {n} rule' for n in r_in])} in it ({r_in_v:.2f}).")
+    return [line, line2]
+
+
+def _guard_alone_line(rec: dict, g: str) -> str:
+    """The guarded model against its guard's rule alone, out of the set."""
+    rule = _rule_of(g)
+    d = round(100 * (_out_in(rec, g)[0] - _out_in(rec, rule)[0]), 2)
+    steps = [s for r in rec[g]["out_of_set"].values() for s in r.get("guard_from", [])]
+    head = (f"- Out of the set, {g} is {d:+.2f} points against its guard alone (the {rule} rule, "
+            f"{100 * _out_in(rec, rule)[0]:.2f})")
+    if not steps:
+        return head + ": the guard took over on no out-of-set day, so it is the unguarded model there."
+    when = f"from step {int(np.median(steps))} in the median"
+    if d > 0:
+        return (head + f", though the guard takes over {when}: the chutes the model assigned before the flag stay "
+                "assigned until the destination's departure (or a full vehicle) frees them; an action only adds "
+                "chutes.")
+    return head + f"; the guard takes over {when}."
+
+
+def _against_the_rules(m: dict) -> list[str]:
+    """What the issue's comparison leaves out: the best policy and the rules alone, and each guarded mapper against
+    its own guard."""
+    rec = m["recirculation"]
+    guards = _guards(rec)
+    lines = _best_lines(rec)
+    lines += [_guard_alone_line(rec, g) for g in guards if _rule_of(g) in rec]
     costly = []
     for case in m["cases"]:
         rates = {name: 100 * rec[name]["out_of_set"][case]["rate"] for name in ["unguarded", *guards]}
@@ -336,15 +424,28 @@ def _against_the_rules(m: dict) -> list[str]:
             costly.append(f"{case} (unguarded {rates['unguarded']:.2f}, "
                           + ", ".join(f"{g} {rates[g]:.2f}" for g in guards) + ")")
     if costly:
-        lines.append("- The guard costs where the model was the better policy although the day is out of the set: "
-                     + "; ".join(costly) + ".")
-    best, worst = sorted(guards, key=lambda g: _out_in(rec, g)[0])[::len(guards) - 1]
-    flagged_in = sum(r["switched"] for g in guards for r in rec[g]["in_set"].values())
-    lines.append(f"- Of the two guards, {best} is the better out of the set ({100 * _out_in(rec, best)[0]:.2f} "
-                 f"against {100 * _out_in(rec, worst)[0]:.2f})"
-                 + ("; in the set no test day was flagged, so both are the unguarded model there." if not flagged_in
-                    else f"; in the set the guards took over on {flagged_in} test day(s) in all."))
+        lines.append(f"- {'The guard costs' if len(guards) == 1 else 'Every guard costs'} where the model was the "
+                     "better policy although the day is out of the set: " + "; ".join(costly) + ".")
+    if len(guards) > 1:
+        ranked = sorted(guards, key=lambda g: _out_in(rec, g)[0])
+        best, rest = ranked[0], ranked[1:]
+        flagged_in = sum(r["switched"] for g in guards for r in rec[g]["in_set"].values())
+        everyone = "both" if len(guards) == 2 else "all"
+        lines.append(f"- Of the {len(guards)} guards, {best} is the {'better' if len(guards) == 2 else 'best'} out "
+                     f"of the set ({100 * _out_in(rec, best)[0]:.2f}, against "
+                     + _and([f"{100 * _out_in(rec, g)[0]:.2f} for {g}" for g in rest]) + ")"
+                     + (f"; in the set no test day was flagged, so {everyone} are the unguarded model there."
+                        if not flagged_in else
+                        f"; in the set the guards took over on {flagged_in} test day(s) in all."))
     return lines
+
+
+def _default_guard_sentence(rec: dict) -> str:
+    default = MAPPER_PARAMS["guard"].default
+    if default == "off":
+        return "The mapper's default guard (parameter `guard`) is off: it monitors and reports, the model decides."
+    where = (f"the column *{guarded_key(default)}*" if guarded_key(default) in rec else "not measured here")
+    return f"The mapper's default guard (parameter `guard`) is {default}: {where}."
 
 
 def _recirculation_lines(m: dict) -> list[str]:
@@ -352,7 +453,8 @@ def _recirculation_lines(m: dict) -> list[str]:
     return ["### Recirculation: the guarded and the unguarded mapper and the rules", "",
             f"Recirculation rate %, mean over the days: in the set {s['in_days']} day(s) of each group, out of the set "
             f"{s['out_days']} day(s) of each case; every policy on the same days. *Unguarded* is the shipped default "
-            "model; *guarded (G)* is the same model handing the rest of a flagged day to the rule G.", "",
+            "model; *guarded (G)* is the same model handing the rest of a flagged day to the rule G. "
+            + _default_guard_sentence(m["recirculation"]), "",
             *_recirculation_rows(m), "", *_against_the_rules(m), ""]
 
 
