@@ -112,13 +112,29 @@ def test_guard_off_monitors_and_reports_but_never_switches(large_scale, large_mo
 
 
 def test_a_state_waits_only_for_the_one_missing_induction_while_the_guard_could_take_over(large_scale, large_model):
-    mapper = _mapper(large_scale, large_model)
+    """A model that does not read the induction (the paper's observation) under a guard that does not either: the
+    state waits only while the guard could still take over. A model or guard that reads it (the shipped model,
+    the tuned induction rule) waits for step t - 1's induction at every step."""
+    from chute_mapper.learning.qnet import NetShape, SharedQNet
+    from sim_node.floor import FEATURE_NAMES
+
+    cfg = large_scale.config.floor
+    paper = VDNPolicy(SharedQNet(NetShape(120, len(FEATURE_NAMES), cfg.action_max + 1, 16, (64, 64))), cfg)
+    assert not paper.needs_induction and large_model[1].needs_induction
+    mapper = _mapper(large_scale, (large_model[0], paper))
     obs = large_scale.floor().reset(day_seed(0, 0), 0)
     mapper.decide(0, 0, obs)
     assert mapper.waits_for_induction(0, 1)  # step 0's induction is missing
     assert not mapper.waits_for_induction(0, 2)  # two missing: one induction cannot make it current
     assert not mapper.waits_for_induction(1, 0)  # a new day: no induction it could see
-    assert not _mapper(large_scale, large_model, guard="off").waits_for_induction(0, 1)  # the guard never decides
+    off = _mapper(large_scale, (large_model[0], paper), guard="off")
+    assert not off.waits_for_induction(0, 1)  # the guard never decides
+    reading = _mapper(large_scale, large_model, guard="off")
+    reading.decide(0, 0, obs)
+    assert reading.waits_for_induction(0, 1) and reading.waits_for_induction(0, 2)  # the model reads it
+    by_guard = _mapper(large_scale, (large_model[0], paper), guard="tuned_induction")
+    by_guard.decide(0, 0, obs)
+    assert by_guard.waits_for_induction(0, 2)  # the guard would read it
 
 
 def test_a_wrong_sized_table_is_warned_once_a_day_and_the_model_maps_the_day(large_scale, large_model):
@@ -131,9 +147,13 @@ def test_a_wrong_sized_table_is_warned_once_a_day_and_the_model_maps_the_day(lar
             mapper.decide(day, step, obs)
             mapper.on_induction(_induction(step, day, np.ones(119, dtype=np.int32)))  # the floor has 120
         assert not mapper.guard_active
-    assert len(warnings) == 2, warnings  # once on each day
-    assert all("counts are shaped (119,)" in w and "for the rest of the day" in w for w in warnings)
-    assert warnings[0].startswith("day 0:") and warnings[1].startswith("day 1:")
+    monitor = [w for w in warnings if "shift monitor" in w]
+    assert len(monitor) == 2, warnings  # once on each day
+    assert all("counts are shaped (119,)" in w and "for the rest of the day" in w for w in monitor)
+    assert monitor[0].startswith("day 0:") and monitor[1].startswith("day 1:")
+    # the shipped model reads the induction: a table it cannot use is none, warned about once a day too
+    unusable = [w for w in warnings if "no usable induction" in w]
+    assert len(unusable) == 2 and unusable[1].startswith("day 1:")
     (report,) = _items(mapper, DayRecord)  # day 0 closed when day 1 began, incomplete
     assert report.values["complete"] is False and "(119,)" in report.values["monitor_error"]
     assert report.values["decisions"] == 3 and report.values["guard_decisions"] == 0
@@ -167,7 +187,7 @@ def test_a_model_without_a_calibration_is_served_unguarded_saying_why(tmp_path, 
     assert info["status"] == "off" and f"chute-mapper shift-calibrate --model {model}" in info["reason"]
     floor = large_scale.floor()
     obs = floor.reset(day_seed(0, 0), 0)
-    assert not mapper.waits_for_induction(0, 1)
+    assert mapper.waits_for_induction(0, 1) == large_model[1].needs_induction  # no guard: only the model could read it
     mapper.decide(0, 0, obs)
     mapper.on_induction(_induction(131, 0, floor.step(np.zeros(120, dtype=np.int64)).arrivals))
     assert not _items(mapper, ShiftRow)

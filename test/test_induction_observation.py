@@ -106,7 +106,7 @@ def test_the_mapper_fed_the_sims_tables_maps_an_induction_model_as_in_process(si
     assert floor.metrics().to_dict() == run_day(simplified.floor(), policy, group, 0, day).to_dict()
     reports = [x.values for x in mapper.drain() if isinstance(x, DayRecord)]
     assert reports and reports[-1]["induction_missing"] == 0
-    assert not [w for w in warnings if "induction" in w and "did not come" in w]
+    assert not [w for w in warnings if "no usable induction" in w]
 
 
 def test_a_missing_induction_is_waited_for_then_counted_and_decided_with_zeros(simplified, induction_model):
@@ -123,7 +123,7 @@ def test_a_missing_induction_is_waited_for_then_counted_and_decided_with_zeros(s
     want = policy.decide(dataclasses.replace(obs, arrived_last=np.zeros_like(obs.arrived_last))).action
     np.testing.assert_array_equal(got, want)
     assert mapper.induction_missing == 1
-    assert sum("induction of step 0 did not come" in w for w in warnings) == 1
+    assert sum("no usable induction of step 0" in w for w in warnings) == 1
     mapper.on_induction(_induction(0, 1, out.arrivals.reshape(-1)))  # late: it does not count as step 1's
     assert mapper.waits_for_induction(1, 2)
 

@@ -47,7 +47,8 @@ from sim_node.config import ConfigError, ScenarioConfig
 from sim_node.errors import InputError
 from sim_node.seeds import policy_seed
 
-INDUCTION_WAIT_S = 0.05  # longest a state waits for the previous step's induction (arrives within a ms on loopback)
+INDUCTION_WAIT_S = 0.25  # longest a state waits for the previous step's induction: it comes within a ms on loopback;
+# room for a loaded machine (a miss costs a decision made with zeros), well inside the sim's 2 s assignment timeout
 
 
 @dataclass(frozen=True)
@@ -177,8 +178,9 @@ class GuardedMapper:
             return self.arrived[1]
         if step > 0 and day == self.day:
             self.induction_missing += 1
-            self._warn_once("induction missing", f"step {step}: the induction of step {step - 1} did not come within "
-                            f"{INDUCTION_WAIT_S * 1e3:.0f} ms; the model decides with zeros for it")
+            self._warn_once("induction missing", f"step {step}: no usable induction of step {step - 1} within "
+                            f"{INDUCTION_WAIT_S * 1e3:.0f} ms (missing, late or not one count per destination); "
+                            "the model decides with zeros for it")
         return np.zeros(self.cfg.n_destinations, dtype=np.int64)
 
     def on_induction(self, msg) -> None:
