@@ -52,3 +52,28 @@ def test_evaluate_prints_the_warning_for_a_model_that_does_not_beat_the_tuned_ru
     assert main(["evaluate", "--scenario", "simplified", "--model", "default", "--groups", "1", "--days", "1"]) == 0
     err = capsys.readouterr().err
     assert ("does not beat the tuned" in err) == (not beats_every_tuned_rule(check))
+
+
+def test_the_readme_quotes_the_shipped_models_check_and_the_levers_test_days():
+    """README's "Before deploying a model" figures are the large model's deployment check and the levers report's
+    paired differences, not numbers typed once and left behind."""
+    import json
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    text = " ".join((root / "README.md").read_text().split())
+    check = read_manifest(resolve_model("default", "large_scale")).extra[KEY]
+    m, ti, tr = check["model"], check["induction (tuned)"], check["reactive (tuned)"]
+    want = (f"{100 * m['mean']:.2f} % mean / {100 * m['worst']:.2f} % worst group against {100 * ti['mean']:.2f} % / "
+            f"{100 * ti['worst']:.2f} % (tuned reactive {100 * tr['mean']:.2f} % / {100 * tr['worst']:.2f} %")
+    assert want in text
+    lv = json.loads((root / "docs" / "learning_levers.json").read_text())["levers"]
+    shipped = read_manifest(resolve_model("default", "large_scale")).extra["shipped"]["copied_from"]
+    slug = Path(shipped).parent.name  # runs/levers/<lever>/seed<k>
+    lever = next(v for name, v in lv.items() if name.strip("+ ").replace(" ", "_") == slug)
+    mi, wi = lever["mean_minus_tuned_induction"], lever["worst_minus_tuned_induction"]
+    quoted = re.search(r"([+-][\d.]+) ± ([\d.]+) points on the mean, ([+-][\d.]+) ± ([\d.]+) on the worst group", text)
+    assert quoted is not None
+    assert [float(x) for x in quoted.groups()] == [round(100 * v, 2) for v in (mi["mean"], mi["se"], wi["mean"],
+                                                                              wi["se"])]
