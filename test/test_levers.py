@@ -93,3 +93,13 @@ def test_train_only_names_an_unknown_lever(capsys, tmp_path):
     err = capsys.readouterr().err
     assert "--train-only 'nope' is no lever" in err and "induction_rule" in err and "lighter_imitation" in err
     assert not any(tmp_path.iterdir())  # nothing trained, nothing written
+
+
+def test_a_lever_whose_q_cb_was_refitted_online_shows_its_hit_rate():
+    m = _measure([0.0, 0.001, 0.002])
+    for s, h in zip(m["levers"]["lockstep"]["seeds"], (0.4, 0.5, 0.6)):
+        s["hit_rate"] = h
+    row = next(line for line in levers.markdown(m, 200) if line.startswith("| lockstep |"))
+    assert "Q_CB names the worst group at 50 % of test-day steps: 40, 50, 60" in row
+    assert levers.GROUP_SELECTION["Q_CB online"] == "cb_online"
+    assert "Q_CB online" in [name for name, _, _ in levers.LEVERS]

@@ -25,7 +25,7 @@ from chute_mapper.learning.learned_policy import load_policy
 from chute_mapper.learning.model_io import load_model, read_manifest
 from chute_mapper.learning.training.cb import evaluate_cb
 from chute_mapper.learning.training.config import TrainConfig, default_train_config
-from chute_mapper.mapping.baselines import ReactivePolicy
+from chute_mapper.mapping.baselines import ForecastStaticPolicy, ReactivePolicy
 from chute_mapper.mapping.evaluation import evaluate
 from chute_mapper.mapping.induction_rule import InductionRulePolicy
 from chute_mapper.mapping.tuning import load_tuned
@@ -64,7 +64,12 @@ LEVERS: tuple[tuple[str, str, dict], ...] = (
      "the rule",
      {**LOCKSTEP, **WARM, "observation": "induction_hint", "demonstrator": "tuned_induction",
       "warm_start_updates": 3000, "lr": 0.001, "imitation_weight_rl": 1.0, "eps_start": 0.1, "eps_end": 0.02}),
+    ("Q_CB online", "+ induction rule's settings, each step's group picked by Q_CB refitted online (Algorithm 1 "
+     "first: MARL with the same settings, then Q_CB) instead of exhaustively",
+     {**LOCKSTEP, **WARM, "observation": "induction_hint", "demonstrator": "tuned_induction",
+      "warm_start_updates": 3000, "lr": 0.001, "imitation_weight_rl": 10.0, "eps_start": 0.1, "eps_end": 0.02}),
 )
+GROUP_SELECTION = {"Q_CB online": "cb_online"}  # every other lever picks the worst group exhaustively (eq. 17)
 
 
 def lever_config(settings: dict, episodes: int) -> TrainConfig:
@@ -82,31 +87,42 @@ def lever_runs(runs: RunSet, episodes: int, seeds: list[int], only: list[str] | 
             continue
         for s in seeds:
             out[name, s] = runs("drmarl", sc, lever_config(settings, episodes), s, runs.root / slug / f"seed{s}",
-                                group_selection="exhaustive", command=f"(levers) {name}")
+                                group_selection=GROUP_SELECTION.get(name, "exhaustive"), command=f"(levers) {name}")
     return out
 
 
-QCB_METHODS = (("DRMARL (Q_CB, Algorithm 1 once)", "cb"), ("DRMARL (Q_CB refitted online)", "cb_online"),
-               ("DRMARL (exhaustive)", "exhaustive"))
+# (label, group selection, settings over the simplified defaults, run directory under qcb_simplified/seedK/)
+QCB_METHODS: tuple[tuple[str, str, dict, str], ...] = (
+    ("DRMARL (Q_CB, Algorithm 1 once)", "cb", {}, "cb"),
+    ("DRMARL (Q_CB refitted online)", "cb_online", {}, "cb_online"),
+    ("DRMARL (exhaustive)", "exhaustive", {}, "exhaustive"),
+    ("DRMARL (exhaustive), induction observation", "exhaustive", {"observation": "induction"}, "exhaustive_induction"),
+)
 
 
 def qcb_runs(runs: RunSet, seeds: list[int]) -> dict[tuple[str, int], Path]:
-    """The simplified floor's DRMARL with Q_CB fitted once, refitted online, and exhaustive, per seed (defaults)."""
-    sc, cfg = Scenario.load("simplified"), default_train_config("simplified")
-    return {(sel, s): runs("drmarl", sc, cfg, s, runs.root / "qcb_simplified" / f"seed{s}" / sel,
-                           group_selection=sel, command=f"(levers) simplified drmarl {sel}")
-            for _, sel in QCB_METHODS for s in seeds}
+    """The simplified floor's DRMARL with Q_CB fitted once, refitted online, exhaustive, and exhaustive seeing the
+    previous step's induction, per seed (defaults otherwise)."""
+    sc, base = Scenario.load("simplified"), default_train_config("simplified")
+    return {(slug, s): runs("drmarl", sc, base.with_overrides(**settings), s,
+                            runs.root / "qcb_simplified" / f"seed{s}" / slug, group_selection=sel,
+                            command=f"(levers) simplified drmarl {slug}")
+            for _, sel, settings, slug in QCB_METHODS for s in seeds}
 
 
 def measure_qcb(paths: dict[tuple[str, int], Path], days: int, test_seed: int) -> dict:
     """Worst group and mean on test days per method and seed, and Q_CB's hit rate on the guided policy's states."""
     sc = Scenario.load("simplified")
     cfg = default_train_config("simplified")
-    out: dict = {"days_per_group": days, "test_seed": test_seed, "methods": {}}
-    for label, sel in QCB_METHODS:
+    groups = list(range(len(sc.groups)))
+    oracle = group_rates(evaluate(sc.floor(), ForecastStaticPolicy(sc.config.floor, sc.groups, sc.years(), "group"),
+                                  groups, days, [test_seed], sc.groups.labels))
+    out: dict = {"days_per_group": days, "test_seed": test_seed, "methods": {},
+                 "static_own_group": {"mean": float(oracle.mean()), "worst": float(oracle.max())}}
+    for label, sel, _, slug in QCB_METHODS:
         rows = []
-        for (s_sel, seed), p in sorted(paths.items()):
-            if s_sel != sel:
+        for (s_slug, seed), p in sorted(paths.items()):
+            if s_slug != slug:
                 continue
             policy = load_policy(p, sc.config.floor)
             r = _rates(policy, sc, days, test_seed)
@@ -126,11 +142,14 @@ def measure_qcb(paths: dict[tuple[str, int], Path], days: int, test_seed: int) -
 
 
 def qcb_markdown(q: dict) -> list[str]:
+    oracle = q.get("static_own_group")
     L = ["", "### Q_CB on the states that matter (simplified floor)", "",
          f"DRMARL with the simplified floor's default settings, {len(next(iter(q['methods'].values()))['seeds'])} "
          f"training seeds; tested on {q['days_per_group']} day(s) per group of seed {q['test_seed']}. The hit rate "
          "is the share of test-day steps on which argmin Q_CB is the true worst group, on the states of the policy "
-         "Q_CB guided (for the online refit: the Q_CB it ended with).", "",
+         "Q_CB guided (for the online refit: the Q_CB it ended with)."
+         + (f" The static plan made for the day's own group (an oracle: it knows the group) reaches a worst group of "
+            f"{100 * oracle['worst']:.2f} % (mean {100 * oracle['mean']:.2f} %) on these days." if oracle else ""), "",
          "| method | mean | worst group | worst group min–max over seeds | worst − exhaustive (paired) | "
          "Q_CB hit rate on its policy's states |", "|---|---|---|---|---|---|"]
     for label, m in q["methods"].items():
@@ -140,6 +159,19 @@ def qcb_markdown(q: dict) -> list[str]:
         L.append(f"| {label} | {100 * m['mean']['mean']:.2f} | {100 * m['worst']['mean']:.2f} | "
                  f"{100 * min(w):.2f}–{100 * max(w):.2f} | {_pm(m['worst_minus_exhaustive'])} | {hit} |")
     return L
+
+
+def _hit_rate(run: Path, sc: Scenario, days: int, seed: int) -> float | None:
+    """For a run whose Q_CB was refitted online: the share of test-day steps on which argmin Q_CB is the true worst
+    group, on the states of the policy it guided (None for other runs)."""
+    if not (run / "q_cb_online" / "manifest.json").is_file():
+        return None
+    policy = load_policy(run, sc.config.floor)
+    cb = load_model(run / "q_cb_online", sc.config.floor, kind="cb").net
+    trained = read_manifest(run).training.config  # what judges Q_CB: the run's own target (gamma, worst case)
+    cfg = default_train_config(sc.name).with_overrides(observation=policy.observation.name, gamma=trained["gamma"],
+                                                       worst_case=trained["worst_case"])
+    return evaluate_cb(sc, cfg, cb, policy.net, days=days, seed=seed).argmin_hit_rate
 
 
 def _rates(policy, sc: Scenario, days: int, seed: int) -> np.ndarray:
@@ -180,7 +212,9 @@ def measure(paths: dict[tuple[str, int], Path], days: int, test_seed: int, befor
                 continue
             r = _rates(load_policy(p, fcfg), sc, days, test_seed)
             m = read_manifest(p)
+            hit = _hit_rate(p, sc, days, test_seed)
             per_seed.append({"seed": seed, "mean": float(r.mean()), "worst": float(r.max()),
+                             **({"hit_rate": hit} if hit is not None else {}),
                              "worst_group": int(r.argmax()) + 1, "by_group": r.tolist(),
                              "no_worse_than_tuned": int((r <= tuned + 1e-12).sum()),
                              "no_worse_than_tuned_induction": int((r <= induction + 1e-12).sum()),
@@ -231,7 +265,10 @@ def markdown(m: dict, episodes: int, q: dict | None = None) -> list[str]:
         nwi = "/".join(str(s.get("no_worse_than_tuned_induction", "–")) for s in seeds)
         wall = np.mean([s["wall_s"] for s in seeds])
         mi, wi = lv.get("mean_minus_tuned_induction"), lv.get("worst_minus_tuned_induction")
-        L.append(f"| {name} | {lv['what']} | {len(seeds)} | {100 * lv['mean']['mean']:.2f} | "
+        hits = [s["hit_rate"] for s in seeds if "hit_rate" in s]
+        what = lv["what"] + (f" (Q_CB names the worst group at {100 * np.mean(hits):.0f} % of test-day steps: "
+                             f"{', '.join(f'{100 * h:.0f}' for h in hits)})" if hits else "")
+        L.append(f"| {name} | {what} | {len(seeds)} | {100 * lv['mean']['mean']:.2f} | "
                  f"{100 * lv['worst']['mean']:.2f} | {_pm(lv['mean_minus_tuned'])} | {_pm(lv['worst_minus_tuned'])} | "
                  f"{nw} | {_pm(mi) if mi else '–'} | {_pm(wi) if wi else '–'} | {nwi} | {wall:.0f} |")
     L += ["", _verdict(m)]
