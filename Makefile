@@ -70,7 +70,7 @@ models: $(STAMP)
 	$(PY) -m chute_mapper.reports.ship_models --runs runs/report --scenario simplified
 	$(PY) -m chute_mapper.reports.ship_models --scenario large_scale --choose runs/levers/lockstep/seed* runs/levers/reactive_hint/seed* \
 		runs/levers/warm_start/seed* runs/levers/DQfD_during_RL/seed* runs/levers/induction/seed* \
-		runs/levers/induction_rule/seed* runs/levers/lighter_imitation/seed* \
+		runs/levers/induction_rule/seed* runs/levers/lighter_imitation/seed* runs/levers/Q_CB_online/seed* \
 		--reproduce "$(PY) launch_scripts/private_netns.py -- $(PY) -m chute_mapper.reports.levers --runs runs/levers --out docs"
 
 # the shipped recordings: two synthetic-history days of each of the 21 groups, and one demo run
