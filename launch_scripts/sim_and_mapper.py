@@ -113,6 +113,7 @@ class Launcher:
         self.procs: list[NodeProcess] = []
         self.stop_requested = False
         self.metrics_msgs: list = []
+        self.latest_day = -1  # the latest day a floor/outcome was heard of
         self.mapper_info: list = []
         self.say_to = sys.stderr if args.json else sys.stdout  # with --json, stdout holds only the JSON
         respawnable = (() if args.no_mapper else ("mapper_node",)) + (() if args.no_record else ("recorder",))
@@ -233,14 +234,14 @@ class Launcher:
     def on_outcome(self, msg) -> None:
         from sim_node import topics as T
 
-        if self.progress is None:
-            return
         try:
             table = T.parse_table(msg, T.OUTCOME_FIELDS)
             step, day = T.step_day(table)
         except T.TopicError:
             return  # the sim's own message: the recorder and the bag keep it; progress can skip it
-        self.progress.outcome(day, step, bool(table["fallback"][0]))
+        self.latest_day = max(self.latest_day, day)
+        if self.progress is not None:
+            self.progress.outcome(day, step, bool(table["fallback"][0]))
 
     def say_progress(self) -> None:
         line = self.progress.line(time.monotonic()) if self.progress is not None else None
@@ -253,8 +254,12 @@ class Launcher:
         from sim_node import topics as T
 
         fut = client.call_async(Trigger.Request())
-        self.spin_until(fut.done, 30, "start_day to answer")
-        if not fut.result().success:
+
+        def started() -> bool:  # the answer, or the day itself (a service answer can be lost while a fresh client
+            return fut.done() or len(self.metrics_msgs) > d or self.latest_day >= d  # is still being discovered)
+
+        self.spin_until(started, 30, "start_day to answer")
+        if fut.done() and not fut.result().success:
             raise RuntimeError(f"the simulator refused day {d}: {fut.result().message}")
         def finished() -> bool:
             self.say_progress()
