@@ -14,9 +14,8 @@ from pathlib import Path
 
 from chute_mapper.learning.learned_policy import load_policy
 from chute_mapper.learning.manifest import Manifest
-from chute_mapper.mapping.baselines import ReactivePolicy
+from chute_mapper.mapping.baselines import ReactivePolicy, make_baseline
 from chute_mapper.mapping.evaluation import evaluate, summarise
-from chute_mapper.mapping.induction_rule import InductionRulePolicy
 from chute_mapper.mapping.tuning import load_tuned
 from sim_node.config import ConfigError, ScenarioConfig
 from sim_node.scenario import Scenario
@@ -45,11 +44,11 @@ def deployment_check(scenario: Scenario, model: str | Path, days: int = 2) -> di
         "reactive (tuned)": _figures(scenario, ReactivePolicy(cfg, load_tuned(scenario.name)), days),
     }
     try:
-        induction = load_tuned(scenario.name, rule="induction")
+        induction = make_baseline("tuned_induction", cfg, scenario=scenario.name)
     except ConfigError:  # no tuned induction rule shipped for this scenario
         induction = None
     if induction is not None:
-        fig["induction (tuned)"] = _figures(scenario, InductionRulePolicy(cfg, induction), days)
+        fig["induction (tuned)"] = _figures(scenario, induction, days)
     return {
         "seed": VALIDATION_SEED, "days_per_group": days, "groups": "all", **fig,
         "beats_reactive": _beats(fig["model"], fig["reactive"]),

@@ -12,9 +12,9 @@ from chute_mapper.learning.learned_policy import load_policy
 from chute_mapper.learning.model_io import load_model, read_manifest
 from chute_mapper.learning.training.cb import CBEvaluation, evaluate_cb
 from chute_mapper.learning.training.config import TrainConfig, default_train_config
-from chute_mapper.mapping.baselines import ForecastStaticPolicy, ReactivePolicy
+from chute_mapper.mapping.baselines import ForecastStaticPolicy, ReactivePolicy, make_baseline
 from chute_mapper.mapping.evaluation import GroupResult, evaluate
-from chute_mapper.mapping.induction_rule import InductionRulePolicy
+from chute_mapper.mapping.policy import Policy
 from chute_mapper.mapping.tuning import load_tuned
 from chute_mapper.reports.plan import Plan
 from chute_mapper.reports.runs import (
@@ -35,9 +35,9 @@ LARGE_TRAINING_ROWS = ("MARL (Year 4)", "MARL (all groups)", "DRMARL (random)", 
 TUNED_INDUCTION = "induction (tuned)"
 
 
-def tuned_induction(sc: Scenario) -> InductionRulePolicy:
-    """The induction rule with the knobs tuned for ``sc`` (the shipped file), as the report names it."""
-    return InductionRulePolicy(sc.config.floor, load_tuned(sc.name, rule="induction"), name=TUNED_INDUCTION)
+def tuned_induction(sc: Scenario) -> Policy:
+    """The induction rule with the knobs tuned for ``sc`` (the shipped file), named ``TUNED_INDUCTION``."""
+    return make_baseline("tuned_induction", sc.config.floor, scenario=sc.name)
 
 
 def group_rates(results: list[GroupResult]) -> np.ndarray:

@@ -25,9 +25,8 @@ from chute_mapper.learning.learned_policy import load_policy
 from chute_mapper.learning.model_io import load_model, read_manifest
 from chute_mapper.learning.training.cb import evaluate_cb
 from chute_mapper.learning.training.config import TrainConfig, default_train_config
-from chute_mapper.mapping.baselines import ForecastStaticPolicy, ReactivePolicy
+from chute_mapper.mapping.baselines import ForecastStaticPolicy, ReactivePolicy, make_baseline
 from chute_mapper.mapping.evaluation import evaluate
-from chute_mapper.mapping.induction_rule import InductionRulePolicy
 from chute_mapper.mapping.tuning import load_tuned
 from chute_mapper.reports.claims import paired
 from chute_mapper.reports.compute import group_rates
@@ -161,12 +160,11 @@ def qcb_markdown(q: dict) -> list[str]:
     return L
 
 
-def _hit_rate(run: Path, sc: Scenario, days: int, seed: int) -> float | None:
+def _hit_rate(run: Path, policy, sc: Scenario, days: int, seed: int) -> float | None:
     """For a run whose Q_CB was refitted online: the share of test-day steps on which argmin Q_CB is the true worst
     group, on the states of the policy it guided (None for other runs)."""
     if not (run / "q_cb_online" / "manifest.json").is_file():
         return None
-    policy = load_policy(run, sc.config.floor)
     cb = load_model(run / "q_cb_online", sc.config.floor, kind="cb").net
     trained = read_manifest(run).training.config  # what judges Q_CB: the run's own target (gamma, worst case)
     cfg = default_train_config(sc.name).with_overrides(observation=policy.observation.name, gamma=trained["gamma"],
@@ -193,7 +191,7 @@ def measure(paths: dict[tuple[str, int], Path], days: int, test_seed: int, befor
     fcfg = sc.config.floor
     plain = _rates(ReactivePolicy(fcfg), sc, days, test_seed)
     tuned = _rates(ReactivePolicy(fcfg, load_tuned(sc.name), name="reactive (tuned)"), sc, days, test_seed)
-    induction = _rates(InductionRulePolicy(fcfg, load_tuned(sc.name, rule="induction")), sc, days, test_seed)
+    induction = _rates(make_baseline("tuned_induction", fcfg, scenario=sc.name), sc, days, test_seed)
     out = {"days_per_group": days, "test_seed": test_seed, "groups": sc.groups.labels,
            "reactive": {"mean": float(plain.mean()), "worst": float(plain.max()), "by_group": plain.tolist()},
            "tuned_reactive": {"mean": float(tuned.mean()), "worst": float(tuned.max()), "by_group": tuned.tolist()},
@@ -210,9 +208,10 @@ def measure(paths: dict[tuple[str, int], Path], days: int, test_seed: int, befor
         for (lever, seed), p in sorted(paths.items()):
             if lever != name:
                 continue
-            r = _rates(load_policy(p, fcfg), sc, days, test_seed)
+            policy = load_policy(p, fcfg)
+            r = _rates(policy, sc, days, test_seed)
             m = read_manifest(p)
-            hit = _hit_rate(p, sc, days, test_seed)
+            hit = _hit_rate(p, policy, sc, days, test_seed)
             per_seed.append({"seed": seed, "mean": float(r.mean()), "worst": float(r.max()),
                              **({"hit_rate": hit} if hit is not None else {}),
                              "worst_group": int(r.argmax()) + 1, "by_group": r.tolist(),
