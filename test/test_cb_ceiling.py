@@ -1,0 +1,44 @@
+"""The ceiling on Q_CB's hit rate: the same days and truth as Q_CB's evaluation, the day itself untouched."""
+
+import pytest
+import torch
+
+from chute_mapper.learning.qnet import BanditNet, SharedQNet
+from chute_mapper.learning.training.cb import evaluate_cb
+from chute_mapper.learning.training.cb_ceiling import hit_ceiling
+from chute_mapper.learning.training.config import default_train_config
+from chute_mapper.learning.training.loop import net_shape
+
+
+@pytest.fixture(scope="module")
+def nets(simplified):
+    cfg = default_train_config("simplified")
+    torch.manual_seed(3)
+    policy = SharedQNet(net_shape(simplified, cfg, tuple(cfg.hidden)))
+    cb = BanditNet(net_shape(simplified, cfg, tuple(cfg.cb.hidden)), len(simplified.groups))
+    return cfg, policy, cb
+
+
+def test_q_cbs_hit_rate_is_its_evaluations_on_the_same_days(simplified, nets):
+    cfg, policy, cb = nets
+    c = hit_ceiling(simplified, cfg, policy, days=2, seed=5, draws=3, cb=cb)
+    ev = evaluate_cb(simplified, cfg, cb, policy, days=2, seed=5)
+    # the fresh draws leave the day alone: the same states, the same realised worst group at every step
+    assert c.steps == ev.steps == 2 * simplified.config.floor.n_steps
+    assert c.cb_hit_rate == pytest.approx(ev.argmin_hit_rate)
+    assert c.random_hit_rate == pytest.approx(1 / 9) and c.draws == 3
+    assert all(0.0 <= x <= 1.0 for x in (c.ceiling, c.expected_hit_rate, c.cb_expected_hit_rate))
+
+
+def test_the_ceiling_is_one_when_the_draws_are_the_days_own_noise(simplified, nets):
+    cfg, policy, _ = nets
+    own = hit_ceiling(simplified, cfg, policy, days=1, seed=5, draws=2, noise=lambda floor, step, k: floor.noise)
+    fresh = hit_ceiling(simplified, cfg, policy, days=1, seed=5, draws=2)
+    assert own.ceiling == own.expected_hit_rate == 1.0 and own.cb_hit_rate is None
+    assert fresh.ceiling < 1.0  # the realised draw decides the worst group at some steps: no predictor can know it
+
+
+def test_draws_must_be_positive(simplified, nets):
+    cfg, policy, _ = nets
+    with pytest.raises(ValueError, match="draws must be at least 1, got 0"):
+        hit_ceiling(simplified, cfg, policy, days=1, seed=5, draws=0)
