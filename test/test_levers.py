@@ -3,6 +3,7 @@ statistics, and the shipping rule picks on validation days."""
 
 import shutil
 
+import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
 
@@ -103,3 +104,22 @@ def test_a_lever_whose_q_cb_was_refitted_online_shows_its_hit_rate():
     assert "Q_CB names the worst group at 50 % of test-day steps: 40, 50, 60" in row
     assert levers.GROUP_SELECTION["Q_CB online"] == "cb_online"
     assert "Q_CB online" in [name for name, _, _ in levers.LEVERS]
+
+
+def test_the_simplified_goal_line_names_who_meets_it():
+    from chute_mapper.reports.levers import qcb_markdown
+
+    def method(worsts, ref="DRMARL (exhaustive)"):
+        rows = [{"seed": s, "mean": w / 2, "worst": w, "validation_worst": w + 0.001} for s, w in enumerate(worsts)]
+        return {"selection": "exhaustive", "seeds": rows, "reference": ref,
+                "mean": {"mean": float(np.mean(worsts)) / 2, "se": 0.0},
+                "worst": {"mean": float(np.mean(worsts)), "se": 0.0},
+                "worst_minus_exhaustive": {"mean": 0.0, "se": 0.0}}
+
+    q = {"days_per_group": 2, "test_seed": 901, "static_own_group": {"mean": 0.01, "worst": 0.0305},
+         "methods": {"DRMARL (exhaustive)": method([0.0304, 0.0304, 0.0310]),
+                     "DRMARL (exhaustive), joint TD": method([0.0305, 0.0954, 0.0700])}}
+    text = "\n".join(qcb_markdown(q))
+    assert ("is met by: DRMARL (exhaustive) (3.06 %, spread 0.06). Not met by: DRMARL (exhaustive), joint TD "
+            "(6.53 %, spread 6.49).") in text
+    assert "| DRMARL (exhaustive) | 3.14–3.20 | 1.53 | 3.06 | 3.04–3.10 |" in text

@@ -30,7 +30,7 @@ from chute_mapper.mapping.evaluation import evaluate
 from chute_mapper.mapping.tuning import load_tuned
 from chute_mapper.reports.claims import paired
 from chute_mapper.reports.compute import group_rates
-from chute_mapper.reports.runs import RunSet
+from chute_mapper.reports.runs import RunSet, validation_curve
 from chute_mapper.reports.sections import write_section
 from chute_mapper.sweep.engine import SweepError, add_engine_arguments
 from sim_node.scenario import Scenario
@@ -91,12 +91,20 @@ def lever_runs(runs: RunSet, episodes: int, seeds: list[int], only: list[str] | 
 
 
 # (label, group selection, settings over the simplified defaults, run directory under qcb_simplified/seedK/)
+JOINT_TD = {"td": "joint"}  # the simplified floor's default TD target before it became the per-agent one
 QCB_METHODS: tuple[tuple[str, str, dict, str], ...] = (
-    ("DRMARL (Q_CB, Algorithm 1 once)", "cb", {}, "cb"),
-    ("DRMARL (Q_CB refitted online)", "cb_online", {}, "cb_online"),
-    ("DRMARL (exhaustive)", "exhaustive", {}, "exhaustive"),
-    ("DRMARL (exhaustive), induction observation", "exhaustive", {"observation": "induction"}, "exhaustive_induction"),
+    ("DRMARL (Q_CB, Algorithm 1 once), joint TD", "cb", JOINT_TD, "cb"),
+    ("DRMARL (Q_CB refitted online), joint TD", "cb_online", JOINT_TD, "cb_online"),
+    ("DRMARL (exhaustive), joint TD", "exhaustive", JOINT_TD, "exhaustive"),
+    ("DRMARL (exhaustive), joint TD, induction observation", "exhaustive", {**JOINT_TD, "observation": "induction"},
+     "exhaustive_induction"),
+    ("DRMARL (Q_CB, Algorithm 1 once)", "cb", {}, "cb_per_agent"),
+    ("DRMARL (Q_CB refitted online)", "cb_online", {}, "cb_online_per_agent"),
+    ("DRMARL (exhaustive)", "exhaustive", {}, "exhaustive_per_agent"),
 )
+
+
+EXHAUSTIVE, EXHAUSTIVE_JOINT = "DRMARL (exhaustive)", "DRMARL (exhaustive), joint TD"
 
 
 def qcb_runs(runs: RunSet, seeds: list[int]) -> dict[tuple[str, int], Path]:
@@ -118,14 +126,16 @@ def measure_qcb(paths: dict[tuple[str, int], Path], days: int, test_seed: int) -
                                   groups, days, [test_seed], sc.groups.labels))
     out: dict = {"days_per_group": days, "test_seed": test_seed, "methods": {},
                  "static_own_group": {"mean": float(oracle.mean()), "worst": float(oracle.max())}}
-    for label, sel, _, slug in QCB_METHODS:
+    for label, sel, settings, slug in QCB_METHODS:
         rows = []
         for (s_slug, seed), p in sorted(paths.items()):
             if s_slug != slug:
                 continue
             policy = load_policy(p, sc.config.floor)
             r = _rates(policy, sc, days, test_seed)
-            row = {"seed": seed, "mean": float(r.mean()), "worst": float(r.max())}
+            # the chosen checkpoint's worst group on the validation days (DRMARL keeps the best one on them)
+            row = {"seed": seed, "mean": float(r.mean()), "worst": float(r.max()),
+                   "validation_worst": min(validation_curve(p)[1]) / 100}
             cb_dir = {"cb": p / "prereq_cb", "cb_online": p / "q_cb_online"}.get(sel)
             if cb_dir is not None:
                 cb = load_model(cb_dir, sc.config.floor, kind="cb").net
@@ -133,9 +143,10 @@ def measure_qcb(paths: dict[tuple[str, int], Path], days: int, test_seed: int) -
                 row["hit_rate"] = ev.argmin_hit_rate
             rows.append(row)
         out["methods"][label] = {"selection": sel, "seeds": rows, "worst": _paired([r["worst"] for r in rows]),
-                                 "mean": _paired([r["mean"] for r in rows])}
-    ex = {r["seed"]: r["worst"] for r in out["methods"]["DRMARL (exhaustive)"]["seeds"]}
-    for m in out["methods"].values():
+                                 "mean": _paired([r["mean"] for r in rows]),
+                                 "reference": EXHAUSTIVE_JOINT if settings.get("td") == "joint" else EXHAUSTIVE}
+    for m in out["methods"].values():  # each against exhaustive selection with the same TD target, seed by seed
+        ex = {r["seed"]: r["worst"] for r in out["methods"][m["reference"]]["seeds"]}
         m["worst_minus_exhaustive"] = _paired([r["worst"] - ex[r["seed"]] for r in m["seeds"] if r["seed"] in ex])
     return out
 
@@ -143,21 +154,38 @@ def measure_qcb(paths: dict[tuple[str, int], Path], days: int, test_seed: int) -
 def qcb_markdown(q: dict) -> list[str]:
     oracle = q.get("static_own_group")
     L = ["", "### Q_CB on the states that matter (simplified floor)", "",
-         f"DRMARL with the simplified floor's default settings, {len(next(iter(q['methods'].values()))['seeds'])} "
+         "DRMARL with the simplified floor's default settings (the per-agent TD target) and, marked 'joint TD', with "
+         f"the earlier default (the joint target, double DQN); {len(next(iter(q['methods'].values()))['seeds'])} "
          f"training seeds; tested on {q['days_per_group']} day(s) per group of seed {q['test_seed']}. The hit rate "
          "is the share of test-day steps on which argmin Q_CB is the true worst group, on the states of the policy "
          "Q_CB guided (for the online refit: the Q_CB it ended with)."
          + (f" The static plan made for the day's own group (an oracle: it knows the group) reaches a worst group of "
             f"{100 * oracle['worst']:.2f} % (mean {100 * oracle['mean']:.2f} %) on these days." if oracle else ""), "",
-         "| method | mean | worst group | worst group min–max over seeds | worst − exhaustive (paired) | "
-         "Q_CB hit rate on its policy's states |", "|---|---|---|---|---|---|"]
+         "| method | validation: worst group min–max | mean | worst group | worst group min–max over seeds | "
+         "worst − exhaustive, same TD (paired) | Q_CB hit rate on its policy's states |",
+         "|---|---|---|---|---|---|---|"]
     for label, m in q["methods"].items():
         w = [r["worst"] for r in m["seeds"]]
+        v = [r["validation_worst"] for r in m["seeds"] if "validation_worst" in r]
+        val = f"{100 * min(v):.2f}–{100 * max(v):.2f}" if v else ""
         hits = [r["hit_rate"] for r in m["seeds"] if "hit_rate" in r]
         hit = f"{100 * np.mean(hits):.0f} % ({', '.join(f'{100 * h:.0f}' for h in hits)})" if hits else ""
-        L.append(f"| {label} | {100 * m['mean']['mean']:.2f} | {100 * m['worst']['mean']:.2f} | "
+        L.append(f"| {label} | {val} | {100 * m['mean']['mean']:.2f} | {100 * m['worst']['mean']:.2f} | "
                  f"{100 * min(w):.2f}–{100 * max(w):.2f} | {_pm(m['worst_minus_exhaustive'])} | {hit} |")
-    return L
+    return L + ([""] + _qcb_goal(q) if oracle else [])
+
+
+def _qcb_goal(q: dict) -> list[str]:
+    """Issue 10's simplified-floor goal per method: worst group within 1 point of the oracle's, spread under 2."""
+    best = 100 * q["static_own_group"]["worst"]
+    met, missed = [], []
+    for label, m in q["methods"].items():
+        w = [100 * r["worst"] for r in m["seeds"]]
+        ok = np.mean(w) - best <= 1.0 and max(w) - min(w) < 2.0
+        (met if ok else missed).append(f"{label} ({np.mean(w):.2f} %, spread {max(w) - min(w):.2f})")
+    return [f"Issue 10's goal here (worst group within 1 point of the oracle's {best:.2f} %, seed-to-seed spread "
+            "under 2 points) is met by: " + ("; ".join(met) if met else "none") + ". Not met by: "
+            + ("; ".join(missed) if missed else "none") + "."]
 
 
 def _hit_rate(run: Path, policy, sc: Scenario, days: int, seed: int) -> float | None:

@@ -12,8 +12,10 @@ eps_start: 1.0
 eps_end: 0.05
 eps_fraction: 0.5
 exploration: uniform_joint
-td: joint
-double_q: true
+# the paper's per-agent rewards in the TD target, as on the large floor; td: joint was the default until it lost
+# to per_agent on the validation days of 5 seeds (docs/learning_ablation.md, "Q_CB on the states that matter")
+td: per_agent
+double_q: true  # used by td: joint only
 embed_dim: 8
 hidden: [64, 64]
 worst_case: reward
