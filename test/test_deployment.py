@@ -68,6 +68,11 @@ def test_the_readme_quotes_the_shipped_models_check_and_the_levers_test_days():
     want = (f"{100 * m['mean']:.2f} % mean / {100 * m['worst']:.2f} % worst group against {100 * ti['mean']:.2f} % / "
             f"{100 * ti['worst']:.2f} % (tuned reactive {100 * tr['mean']:.2f} % / {100 * tr['worst']:.2f} %")
     assert want in text
+    check = read_manifest(resolve_model("default", "simplified")).extra[KEY]
+    m, ti = check["model"], check["induction (tuned)"]
+    assert (f"{100 * m['mean']:.2f} % mean / {100 * m['worst']:.2f} % worst group on validation days against "
+            f"{100 * ti['mean']:.2f} % / {100 * ti['worst']:.2f} % for the tuned induction rule") in text
+    assert ("the learning wins" in text) == beats_every_tuned_rule(check)
     lv = json.loads((root / "docs" / "learning_levers.json").read_text())["levers"]
     shipped = read_manifest(resolve_model("default", "large_scale")).extra["shipped"]["copied_from"]
     slug = Path(shipped).parent.name  # runs/levers/<lever>/seed<k>
