@@ -16,7 +16,7 @@ export FASTRTPS_DEFAULT_PROFILES_FILE := $(CURDIR)/chute_mapper/config/fastdds_l
 export FASTDDS_DEFAULT_PROFILES_FILE := $(CURDIR)/chute_mapper/config/fastdds_localhost.xml
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: demo test test-fast lint bench venv report ablation levers models bags clean
+.PHONY: demo test test-fast lint bench venv report ablation levers ceiling models bags clean
 
 venv: $(STAMP)
 
@@ -60,6 +60,10 @@ report: $(STAMP)
 # docs/learning_ablation.md's "Issue 10's levers" section (about an hour on 2 cores; finished runs are reused)
 levers: $(STAMP)
 	$(PY) launch_scripts/private_netns.py -- $(PY) -m chute_mapper.reports.levers --runs runs/levers --out docs
+
+# docs/learning_ablation.md's section on the ceiling of Q_CB's hit rate (reads the report's and the levers' runs)
+ceiling: $(STAMP)
+	$(PY) -m chute_mapper.reports.cb_ceiling --out docs
 
 ablation: $(STAMP)
 	$(PY) launch_scripts/private_netns.py -- $(PY) -m chute_mapper.reports.ablation --runs runs/ablation --out docs

@@ -42,3 +42,19 @@ def test_draws_must_be_positive(simplified, nets):
     cfg, policy, _ = nets
     with pytest.raises(ValueError, match="draws must be at least 1, got 0"):
         hit_ceiling(simplified, cfg, policy, days=1, seed=5, draws=0)
+
+
+def test_the_documented_ceiling_is_its_commands_output():
+    """docs/learning_ablation.md's ceiling section is what the report writes from docs/cb_ceiling.json."""
+    import json
+    from pathlib import Path
+
+    from chute_mapper.reports import cb_ceiling
+
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    m = json.loads((docs / "cb_ceiling.json").read_text())
+    text = (docs / "learning_ablation.md").read_text()
+    section = text[text.index(cb_ceiling.START): text.index(cb_ceiling.END) + len(cb_ceiling.END)]
+    assert section == "\n".join(cb_ceiling.markdown(m))
+    assert {r["floor"] for r in m["rows"]} == {"simplified", "large_scale"}
+    assert all(r["ceiling"] <= 1.0 and r["steps"] > 0 for r in m["rows"])

@@ -19,7 +19,7 @@ from chute_mapper.learning.learned_policy import load_policy
 from chute_mapper.learning.training.config import TrainConfig, default_train_config
 from chute_mapper.mapping.baselines import ForecastStaticPolicy, ReactivePolicy
 from chute_mapper.mapping.evaluation import evaluate, summarise
-from chute_mapper.reports import levers
+from chute_mapper.reports import cb_ceiling, levers
 from chute_mapper.reports.runs import RunSet
 from chute_mapper.reports.sections import keep_sections
 from chute_mapper.sweep.engine import SweepError, add_engine_arguments
@@ -173,8 +173,9 @@ def main(argv=None) -> int:
         "",
     ]
     out.mkdir(parents=True, exist_ok=True)
-    doc = out / "learning_ablation.md"  # keeps the section chute_mapper.reports.levers writes into it
-    doc.write_text(keep_sections(doc, "\n".join(head + body) + "\n", [(levers.START, levers.END)]))
+    doc = out / "learning_ablation.md"  # keeps the sections chute_mapper.reports.levers and .cb_ceiling write
+    doc.write_text(keep_sections(doc, "\n".join(head + body) + "\n",
+                                 [(levers.START, levers.END), (cb_ceiling.START, cb_ceiling.END)]))
     print(f"wrote {out / 'learning_ablation.md'}")
     return 0
 
