@@ -9,7 +9,7 @@ import pytest
 
 from chute_mapper.mapping.evaluation import GroupResult
 from chute_mapper.reports import render_large, render_simplified
-from chute_mapper.reports.claims import paired, resolved
+from chute_mapper.reports.claims import paired, resolved, versus
 from chute_mapper.reports.results import PLANS, build
 from chute_mapper.reports.shift_report import START
 
@@ -88,8 +88,9 @@ def test_results_md_has_the_tuned_induction_rule_wherever_it_has_the_tuned_react
     text = text[:text.index(START)] if START in text else text  # the shift section is another command's
     assert _assert_tuned_induction_wherever_tuned_reactive(text) == 5
     for claim in INDUCTION_CLAIMS:
-        assert re.search(rf"^\| {re.escape(claim)} \| (yes|\*\*no\*\*) \| mean [\d.]+% vs [\d.]+%, worst ", text,
-                         flags=re.M), claim
+        # seed means with the paired difference over the seeds and its standard error
+        assert re.search(rf"^\| {re.escape(claim)} \| (yes|\*\*no\*\*) \| mean [\d.]+% vs [\d.]+% \([-+][\d.]+ ± "
+                         rf"[\d.]+ over [35] seeds, (not )?resolved\), worst ", text, flags=re.M), claim
 
 
 def _verdict(lines: list[str], claim: str) -> str:
@@ -100,20 +101,35 @@ def test_the_tuned_induction_claims_need_both_the_mean_and_the_worst_group():
     # simplified: DRMARL beats the induction rule on the mean only, the tuned reactive rule on both
     s = {m: {"mean": 5.0, "worst": 9.0} for m in ("MARL", "DRMARL (random)", "DRMARL (exhaustive)",
                                                   "MARL (group-specific)", "reactive", "static (mixture forecast)")}
-    s |= {"DRMARL (with Q_CB)": {"mean": 4.0, "worst": 8.0}, "reactive (tuned)": {"mean": 6.0, "worst": 9.0},
-          "induction (tuned)": {"mean": 5.0, "worst": 7.5}}
+    s |= {"DRMARL (with Q_CB)": {"mean": 4.0, "worst": 8.0, "mean_seeds": [3.5, 4.5], "worst_seeds": [7.5, 8.5]},
+          "reactive (tuned)": {"mean": 6.0, "worst": 9.0}, "induction (tuned)": {"mean": 5.0, "worst": 7.5}}
     lines = render_simplified._claims(s, {"DRMARL (with Q_CB)": [1.0], "DRMARL (exhaustive)": [2.0]})
-    assert _verdict(lines, INDUCTION_CLAIMS[0]).endswith("| **no** | mean 4.00% vs 5.00%, worst 8.00% vs 7.50% |")
+    assert _verdict(lines, INDUCTION_CLAIMS[0]).endswith(
+        "| **no** | mean 4.00% vs 5.00% (-1.00 ± 0.50 over 2 seeds, not resolved), "
+        "worst 8.00% vs 7.50% (+0.50 ± 0.50 over 2 seeds, not resolved) |")
     assert "| yes |" in _verdict(lines, "DRMARL with Q_CB beats the tuned reactive rule (mean and worst group)")
 
-    # large: recirculation rate per group of each policy; DRMARL beats the induction rule on both
-    rates = {m: [0.20, 0.22] for m in ("MARL (Year 4)", "DRMARL (random)", "DRMARL (exhaustive)", "reactive",
-                                       "reactive (tuned)", "static (own group's forecast)")}
-    rates |= {"DRMARL (with Q_CB)": [0.10, 0.12], "induction (tuned)": [0.11, 0.13]}
-    def results(r):
-        return [GroupResult("p", g + 1, "", [SimpleNamespace(recirculation_rate=x)]) for g, x in enumerate(r)]
+    # large: recirculation rate per group of each policy (a learner: per seed); DRMARL beats the induction rule on
+    # both on the seed means, resolved on neither
+    rates = {m: [0.20, 0.22] for m in ("reactive", "reactive (tuned)", "static (own group's forecast)")}
+    rates |= {"induction (tuned)": [0.11, 0.13]}
+    seeds = {m: [[0.20, 0.22], [0.20, 0.22]] for m in ("MARL (Year 4)", "DRMARL (random)", "DRMARL (exhaustive)")}
+    seeds |= {"DRMARL (with Q_CB)": [[0.10, 0.11], [0.11, 0.14]]}
 
-    data = SimpleNamespace(res={m: results(r) for m, r in rates.items()}, rel={"DRMARL (with Q_CB)": np.ones((2, 3))},
-                           gs_res=results([0.05, 0.05]), gs_groups=[0, 1])
+    def results(r):
+        return [GroupResult("p", g + 1, "", [SimpleNamespace(recirculation_rate=x, throughput=1.0,
+                                                             recirculation_amount=x)]) for g, x in enumerate(r)]
+
+    per_seed = {m: [results(r) for r in v] for m, v in seeds.items()}
+    res = {m: results(r) for m, r in rates.items()} | {m: results(np.mean(v, axis=0)) for m, v in seeds.items()}
+    data = SimpleNamespace(res=res, per_seed=per_seed, seeds=[0, 1], gs_res=results([0.05, 0.05]), gs_groups=[0, 1])
     line = _verdict(render_large._claims(data), INDUCTION_CLAIMS[1])
-    assert line.endswith("| yes | mean 11.00% vs 12.00%, worst 12.00% vs 13.00% |")
+    assert line.endswith("| yes | mean 11.50% vs 12.00% (-0.50 ± 1.00 over 2 seeds, not resolved), "
+                         "worst 12.50% vs 13.00% (-0.50 ± 1.50 over 2 seeds, not resolved) |"), line
+
+
+def test_a_paired_comparison_against_a_rule_uses_the_learners_seed_spread():
+    assert versus([9.0, 10.0, 11.0], [12.0]) == "10.00% vs 12.00% (-2.00 ± 0.58 over 3 seeds, resolved)"
+    assert versus([9.0, 10.0, 11.0], [9.5, 10.5, 11.5]) == "10.00% vs 10.50% (-0.50 ± 0.00 over 3 seeds, resolved)"
+    assert versus([9.0, 13.0], [10.0]) == "11.00% vs 10.00% (+1.00 ± 2.00 over 2 seeds, not resolved)"
+    assert versus([9.0], [10.0]) == "9.00% vs 10.00% (one seed)"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 
@@ -27,3 +29,16 @@ def resolved(mean: float, se: float) -> str:
     if abs(mean) > 2 * se:
         return "resolved (beyond 2 standard errors)"
     return "not resolved (within 2 standard errors: seed noise)"
+
+
+def versus(a: Sequence[float], b: Sequence[float]) -> str:
+    """'a% vs b%' (seed means) with the paired difference a - b over training seeds, its standard error and
+    whether it is resolved. A sequence of one value is a policy that does not train (a rule): the same every seed."""
+    x, y = np.asarray(a, float), np.asarray(b, float)
+    n = max(x.size, y.size)
+    x, y = (np.full(n, v[0]) if v.size == 1 else v for v in (x, y))
+    mu, se = paired(x, y)
+    if not np.isfinite(se):
+        return f"{x.mean():.2f}% vs {y.mean():.2f}% (one seed)"
+    verdict = "resolved" if abs(mu) > 2 * se else "not resolved"
+    return f"{x.mean():.2f}% vs {y.mean():.2f}% ({mu:+.2f} ± {se:.2f} over {n} seeds, {verdict})"

@@ -159,32 +159,45 @@ def compute_simplified(plan: Plan, runs: RunSet) -> SimplifiedResults:
 
 
 # ---------------------------------------------------------------------------------------------- large scale
+LARGE_LEARNERS = ("MARL (Year 4)", "DRMARL (with Q_CB)", "MARL (all groups)", "DRMARL (random)", "DRMARL (exhaustive)")
+
+
 @dataclass
 class LargeResults:
-    """The large-scale floor's measurements (one training seed) and the relative numbers the paper reports."""
+    """The large-scale floor's measurements over the plan's training seeds and the relative numbers the paper
+    reports. A learner's ``res`` pools its seeds' test days (each group's mean is the seed average); its
+    ``per_seed`` keeps them apart for the paired comparisons."""
 
     plan: Plan
-    seed: int
+    seeds: list[int]
     years: list[int]  # each group's year, in group order
-    gs_groups: list[int]  # 0-based groups that have a group-specific MARL policy
-    res: dict[str, list[GroupResult]]  # policy -> its evaluation on every group
+    gs_groups: list[int]  # 0-based groups that have a group-specific MARL policy (first seed only)
+    res: dict[str, list[GroupResult]]  # policy -> its evaluation on every group (learners: seeds pooled)
+    per_seed: dict[str, list[list[GroupResult]]]  # learner -> its evaluation on every group, one list per seed
     gs_res: list[GroupResult]  # each group-specific policy on its own group
     rel: dict[str, np.ndarray]  # policy -> (group, 3) improvement over MARL (Year 4), as ``relative``
     gs_rel: np.ndarray  # the same for the group-specific policies, on their groups
     degr: np.ndarray  # MARL (Year 4)'s rate per group against its Year-4 mean, in %
     outside: list[str]  # names of the distributions outside the ambiguity set
-    ores: dict[str, list[GroupResult]]  # policy -> its evaluation on those distributions
-    cbe: CBEvaluation  # Q_CB on the MARL (all groups) policy's trajectories
-    cbe_own: CBEvaluation  # Q_CB on DRMARL (with Q_CB)'s own
-    training: list[tuple[str, float, object]]  # Fig. 10: method, training wall time (s), simulated steps
-    dr_split: tuple[float, float]  # DRMARL (with Q_CB)'s own wall time and its prerequisites'
-    exhaustive_s: float  # exhaustive DRMARL's training wall time
-    curves: dict[str, Curve]  # validation curves, by method
+    ores: dict[str, list[GroupResult]]  # policy -> its evaluation on those distributions (learners: seeds pooled)
+    ores_per_seed: dict[str, list[list[GroupResult]]]  # learner -> the same, one list per seed
+    cbe: list[CBEvaluation]  # per seed: Q_CB on the MARL (all groups) policy's trajectories
+    cbe_own: list[CBEvaluation]  # per seed: Q_CB on DRMARL (with Q_CB)'s own
+    training: list[tuple[str, float, object]]  # Fig. 10: method, training wall time (s), simulated steps (seed 1st)
+    dr_split: tuple[float, float]  # DRMARL (with Q_CB)'s own wall time and its prerequisites' (first seed)
+    exhaustive_s: float  # exhaustive DRMARL's training wall time (first seed)
+    curves: dict[str, Curve]  # the first seed's validation curves, by method
 
 
-def _train_large(sc: Scenario, cfg: TrainConfig, seed: int, gs_groups: list[int], d: Path,
-                 runs: RunSet) -> tuple[dict[str, Path], Path]:
-    """The runs by method (in the report's row order) and the group-specific run."""
+def pooled(per_seed: list[list[GroupResult]]) -> list[GroupResult]:
+    """One result per group with every seed's test days: its mean is the seed average (equal days per seed)."""
+    return [GroupResult(rs[0].policy, rs[0].group, rs[0].label, [d for r in rs for d in r.days])
+            for rs in zip(*per_seed)]
+
+
+def _train_large(sc: Scenario, cfg: TrainConfig, seed: int, gs_groups: list[int] | None, d: Path,
+                 runs: RunSet) -> tuple[dict[str, Path], Path | None]:
+    """The runs by method (in the report's row order) and the group-specific run (None: ``gs_groups`` None)."""
     years = sc.years()
     y4 = [g for g in range(len(sc.groups)) if years[g] == 4]
     paths = {"MARL (Year 4)": runs("marl", sc, cfg, seed, d / "marl_year4", groups=y4)}
@@ -193,44 +206,32 @@ def _train_large(sc: Scenario, cfg: TrainConfig, seed: int, gs_groups: list[int]
     paths["MARL (all groups)"] = paths["DRMARL (with Q_CB)"] / "prereq_cb" / "marl"
     for name, sel in (("DRMARL (random)", "random"), ("DRMARL (exhaustive)", "exhaustive")):
         paths[name] = runs("drmarl", sc, cfg, seed, d / f"drmarl_{sel}", group_selection=sel)
-    gs_path = runs("group-marl", sc, cfg, seed, d / "group_specific", groups=gs_groups)
-    return paths, gs_path
+    if gs_groups is None:
+        return paths, None
+    return paths, runs("group-marl", sc, cfg, seed, d / "group_specific", groups=gs_groups)
 
 
-def _evaluate_large(sc: Scenario, plan: Plan, paths: dict[str, Path], gs_path: Path,
-                    gs_groups: list[int]) -> tuple[dict[str, list[GroupResult]], list[GroupResult]]:
-    """Every policy on every group (learners first, then the baselines), and group-specific MARL on its groups."""
-    floor, fcfg, years, days, labels = sc.floor(), sc.config.floor, sc.years(), plan.test_days_large, sc.groups.labels
-    groups = list(range(len(sc.groups)))
-    res = {m: evaluate(floor, load_policy(p, fcfg), groups, days, [0], labels) for m, p in paths.items()}
-    gs_res = evaluate(floor, load_policy(gs_path, fcfg), gs_groups, days, [0], labels)
-    res["static (own group's forecast)"] = evaluate(floor, ForecastStaticPolicy(fcfg, sc.groups, years, "group"),
-                                                    groups, days, [0], labels)
-    res["static (Year-4 forecast)"] = evaluate(floor, ForecastStaticPolicy(fcfg, sc.groups, years, "year4"),
-                                               groups, days, [0], labels)
-    res["reactive"] = evaluate(floor, ReactivePolicy(fcfg), groups, days, [0], labels)
-    res["reactive (tuned)"] = evaluate(floor, ReactivePolicy(fcfg, load_tuned(sc.name), name="reactive (tuned)"),
-                                       groups, days, [0], labels)
-    res[TUNED_INDUCTION] = evaluate(floor, tuned_induction(sc), groups, days, [0], labels)
-    return res, gs_res
+def _large_baselines(sc: Scenario, groups: GroupSet, days: int) -> dict[str, list[GroupResult]]:
+    """The rules and the static plans on every group of ``groups`` (they do not depend on a training seed)."""
+    fcfg, years = sc.config.floor, sc.years()
+    gsc = Scenario(sc.config, groups=groups)
+    floor, idx, labels = gsc.floor(), list(range(len(groups))), groups.labels
+    rules = {"reactive": ReactivePolicy(fcfg),
+             "reactive (tuned)": ReactivePolicy(fcfg, load_tuned(sc.name), name="reactive (tuned)"),
+             TUNED_INDUCTION: tuned_induction(sc)}
+    if groups is sc.groups:  # the forecasts are per group of the ambiguity set
+        rules = {"static (own group's forecast)": ForecastStaticPolicy(fcfg, sc.groups, years, "group"),
+                 "static (Year-4 forecast)": ForecastStaticPolicy(fcfg, sc.groups, years, "year4"), **rules}
+    return {n: evaluate(floor, p, idx, days, [0], labels) for n, p in rules.items()}
 
 
-def _outside_set(sc: Scenario, plan: Plan, paths: dict[str, Path]) -> tuple[list[str], dict[str, list[GroupResult]]]:
-    """The learners and the rules (reactive, plain and tuned; tuned induction) on the distributions outside the
-    ambiguity set (Fig. 8)."""
-    outside = sc.history.out_of_set_distributions()
-    osc = Scenario(sc.config, groups=GroupSet(outside))
-    ofloor, groups = osc.floor(), list(range(len(outside)))
-    ores = {m: evaluate(ofloor, load_policy(paths[m], sc.config.floor), groups, plan.test_days_large, [0],
-                        osc.groups.labels)
-            for m in ("MARL (Year 4)", "MARL (all groups)", "DRMARL (with Q_CB)")}
-    ores["reactive"] = evaluate(ofloor, ReactivePolicy(sc.config.floor), groups, plan.test_days_large, [0],
-                                osc.groups.labels)
-    ores["reactive (tuned)"] = evaluate(ofloor, ReactivePolicy(sc.config.floor, load_tuned(sc.name)), groups,
-                                        plan.test_days_large, [0], osc.groups.labels)
-    ores[TUNED_INDUCTION] = evaluate(ofloor, tuned_induction(sc), groups, plan.test_days_large, [0],
-                                     osc.groups.labels)
-    return [dist.name for dist in outside], ores
+def _learners_on(sc: Scenario, groups: GroupSet, days: int, seeds: dict[int, dict[str, Path]],
+                 methods) -> dict[str, list[list[GroupResult]]]:
+    """Each learner of each seed on every group of ``groups``, one list per seed."""
+    gsc = Scenario(sc.config, groups=groups)
+    floor, idx, labels = gsc.floor(), list(range(len(groups))), groups.labels
+    return {m: [evaluate(floor, load_policy(paths[m], sc.config.floor), idx, days, [0], labels)
+                for paths in seeds.values()] for m in methods}
 
 
 def _relative_numbers(res: dict[str, list[GroupResult]], gs_res: list[GroupResult], gs_groups: list[int],
@@ -259,27 +260,40 @@ def _large_config(plan: Plan) -> TrainConfig:
             .with_cb(episodes=plan.large_cb_episodes))
 
 
-def large_paths(plan: Plan, runs: RunSet) -> tuple[dict[str, Path], Path]:
-    """The first seed's runs by method and its group-specific run (while ``runs`` collects, only listed)."""
-    sc, seed = Scenario.load("large_scale"), plan.large_seeds[0]
+def large_paths(plan: Plan, runs: RunSet) -> dict[int, tuple[dict[str, Path], Path | None]]:
+    """Every seed's runs by method and its group-specific run (while ``runs`` collects, only listed).
+
+    Group-specific MARL (one policy per group, the paper's Fig. 10 reference) trains for the first seed only: it
+    costs as much as the other methods of a seed together and decides none of the report's comparisons."""
+    sc, cfg = Scenario.load("large_scale"), _large_config(plan)
     gs_groups = [g - 1 for g in plan.large_group_specific_groups]
-    return _train_large(sc, _large_config(plan), seed, gs_groups, runs.root / "large_scale" / f"seed_{seed}", runs)
+    return {seed: _train_large(sc, cfg, seed, gs_groups if i == 0 else None,
+                               runs.root / "large_scale" / f"seed_{seed}", runs)
+            for i, seed in enumerate(plan.large_seeds)}
 
 
 def compute_large(plan: Plan, runs: RunSet) -> LargeResults:
-    """Test every method of the plan's first seed (its runs finished) and the baselines."""
+    """Test every method of every seed of the plan (its runs finished) and the baselines."""
     sc, cfg = Scenario.load("large_scale"), _large_config(plan)
-    seed, years = plan.large_seeds[0], sc.years()
+    years, days = sc.years(), plan.test_days_large
     gs_groups = [g - 1 for g in plan.large_group_specific_groups]
-    paths, gs_path = large_paths(plan, runs)
-    res, gs_res = _evaluate_large(sc, plan, paths, gs_path, gs_groups)
+    by_seed = large_paths(plan, runs)
+    seeds = {seed: paths for seed, (paths, _) in by_seed.items()}
+    first, gs_path = by_seed[plan.large_seeds[0]]
+    per_seed = _learners_on(sc, sc.groups, days, seeds, LARGE_LEARNERS)
+    res = {m: pooled(v) for m, v in per_seed.items()} | _large_baselines(sc, sc.groups, days)
+    gs_res = evaluate(sc.floor(), load_policy(gs_path, sc.config.floor), gs_groups, days, [0], sc.groups.labels)
     rel, gs_rel, degr = _relative_numbers(res, gs_res, gs_groups, years)
-    outside, ores = _outside_set(sc, plan, paths)
-    cbe, cbe_own = _judge_cb(sc, cfg, plan, paths)
-    paths_t = {**paths, "MARL (group-specific), all its groups": gs_path}
+    outside = GroupSet(sc.history.out_of_set_distributions())
+    ores_per_seed = _learners_on(sc, outside, days, seeds, ("MARL (Year 4)", "MARL (all groups)", "DRMARL (with Q_CB)"))
+    ores = {m: pooled(v) for m, v in ores_per_seed.items()} | _large_baselines(sc, outside, days)
+    judged = [_judge_cb(sc, cfg, plan, paths) for paths in seeds.values()]
+    paths_t = {**first, "MARL (group-specific), all its groups": gs_path}
+    # training time of the first seed only: the other seeds' runs may have shared the cores with more jobs
     training = [(m, wall_s(paths_t[m]), simulated_steps(paths_t[m])) for m in LARGE_TRAINING_ROWS]
-    curves = {m: validation_curve(paths[m])
+    curves = {m: validation_curve(first[m])
               for m in ("MARL (Year 4)", "DRMARL (random)", "DRMARL (with Q_CB)", "DRMARL (exhaustive)")}
-    return LargeResults(plan, seed, list(years), gs_groups, res, gs_res, rel, gs_rel, degr, outside, ores, cbe,
-                        cbe_own, training, own_and_prerequisite_s(paths["DRMARL (with Q_CB)"]),
-                        wall_s(paths["DRMARL (exhaustive)"]), curves)
+    return LargeResults(plan, list(seeds), list(years), gs_groups, res, per_seed, gs_res, rel, gs_rel, degr,
+                        [d.name for d in outside.distributions], ores, ores_per_seed, [j[0] for j in judged],
+                        [j[1] for j in judged], training, own_and_prerequisite_s(first["DRMARL (with Q_CB)"]),
+                        wall_s(first["DRMARL (exhaustive)"]), curves)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from chute_mapper.reports.claims import claims_table, paired, resolved
+from chute_mapper.reports.claims import claims_table, paired, resolved, versus
 from chute_mapper.reports.compute import SIMPLIFIED_METHODS, TUNED_INDUCTION, SimplifiedResults, group_rates
 from chute_mapper.reports.paper import PAPER_TABLE1
 from chute_mapper.reports.plots import bars_by_group, lines
@@ -22,10 +22,12 @@ def summarise_simplified(data: SimplifiedResults) -> dict[str, dict]:
         rates = np.mean(data.per_seed[m], axis=0)
         worst_by_seed = [100 * r.max() for r in data.per_seed[m]]
         summary[m] = {"mean": 100 * rates.mean(), "worst": float(np.mean(worst_by_seed)),
-                      "worst_std": float(np.std(worst_by_seed)), "per_group": 100 * rates}
+                      "worst_std": float(np.std(worst_by_seed)), "per_group": 100 * rates,
+                      "mean_seeds": [100 * r.mean() for r in data.per_seed[m]], "worst_seeds": worst_by_seed}
     for n, res in data.baselines.items():
         r = group_rates(res)
-        summary[n] = {"mean": 100 * r.mean(), "worst": 100 * r.max(), "per_group": 100 * r}
+        summary[n] = {"mean": 100 * r.mean(), "worst": 100 * r.max(), "per_group": 100 * r,
+                      "mean_seeds": [100 * r.mean()], "worst_seeds": [100 * r.max()]}
     return summary
 
 
@@ -123,34 +125,33 @@ def _claims(s: dict[str, dict], walls: dict[str, list[float]]) -> list[str]:
     def w(m):
         return s[m]["worst"]
 
-    dr, exh = np.mean(walls["DRMARL (with Q_CB)"]), np.mean(walls["DRMARL (exhaustive)"])
+    def vs(a, b, stat="worst"):
+        """Seed means with the paired difference over seeds and its standard error (a rule: one value)."""
+        return versus(s[a].get(f"{stat}_seeds", [s[a][stat]]), s[b].get(f"{stat}_seeds", [s[b][stat]]))
+
+    def both(a, b):
+        return s[a]["mean"] < s[b]["mean"] and w(a) < w(b)
+
+    cb = "DRMARL (with Q_CB)"
+    dr, exh = np.mean(walls[cb]), np.mean(walls["DRMARL (exhaustive)"])
     return claims_table([
-        ("DRMARL with Q_CB has a lower worst-group recirculation rate than MARL", w("DRMARL (with Q_CB)") < w("MARL"),
-         f"{w('DRMARL (with Q_CB)'):.2f}% vs {w('MARL'):.2f}%"),
+        ("DRMARL with Q_CB has a lower worst-group recirculation rate than MARL", w(cb) < w("MARL"), vs(cb, "MARL")),
         ("DRMARL with Q_CB is close to exhaustive DRMARL on the worst group (within 1 point)",
-         abs(w("DRMARL (with Q_CB)") - w("DRMARL (exhaustive)")) < 1.0,
-         f"{w('DRMARL (with Q_CB)'):.2f}% vs {w('DRMARL (exhaustive)'):.2f}%"),
+         abs(w(cb) - w("DRMARL (exhaustive)")) < 1.0, vs(cb, "DRMARL (exhaustive)")),
         ("... at a fraction of exhaustive DRMARL's training time", dr < exh, f"{dr:.1f} s vs {exh:.1f} s"),
-        ("random group selection is worse on the worst group than Q_CB", w("DRMARL (random)") > w("DRMARL (with Q_CB)"),
-         f"{w('DRMARL (random)'):.2f}% vs {w('DRMARL (with Q_CB)'):.2f}%"),
+        ("random group selection is worse on the worst group than Q_CB", w("DRMARL (random)") > w(cb),
+         vs("DRMARL (random)", cb)),
         ("group-specific MARL is the lower bound (mean rate below every other learner)",
          all(s["MARL (group-specific)"]["mean"] <= s[m]["mean"] for m in LEARNERS),
-         ", ".join(f"{m}: {s[m]['mean']:.2f}%" for m in ("MARL (group-specific)", "MARL", "DRMARL (with Q_CB)"))),
-        ("DRMARL with Q_CB beats the reactive baseline (mean)", s["DRMARL (with Q_CB)"]["mean"] < s["reactive"]["mean"],
-         f"{s['DRMARL (with Q_CB)']['mean']:.2f}% vs {s['reactive']['mean']:.2f}%"),
-        ("DRMARL with Q_CB beats the tuned reactive rule (mean and worst group)",
-         s["DRMARL (with Q_CB)"]["mean"] < s["reactive (tuned)"]["mean"]
-         and w("DRMARL (with Q_CB)") < s["reactive (tuned)"]["worst"],
-         f"mean {s['DRMARL (with Q_CB)']['mean']:.2f}% vs {s['reactive (tuned)']['mean']:.2f}%, worst "
-         f"{w('DRMARL (with Q_CB)'):.2f}% vs {s['reactive (tuned)']['worst']:.2f}%"),
-        ("DRMARL with Q_CB beats the tuned induction rule (mean and worst group)",
-         s["DRMARL (with Q_CB)"]["mean"] < s[TUNED_INDUCTION]["mean"]
-         and w("DRMARL (with Q_CB)") < s[TUNED_INDUCTION]["worst"],
-         f"mean {s['DRMARL (with Q_CB)']['mean']:.2f}% vs {s[TUNED_INDUCTION]['mean']:.2f}%, worst "
-         f"{w('DRMARL (with Q_CB)'):.2f}% vs {s[TUNED_INDUCTION]['worst']:.2f}%"),
+         ", ".join(f"{m}: {s[m]['mean']:.2f}%" for m in ("MARL (group-specific)", "MARL", cb))),
+        ("DRMARL with Q_CB beats the reactive baseline (mean)", s[cb]["mean"] < s["reactive"]["mean"],
+         vs(cb, "reactive", "mean")),
+        ("DRMARL with Q_CB beats the tuned reactive rule (mean and worst group)", both(cb, "reactive (tuned)"),
+         f"mean {vs(cb, 'reactive (tuned)', 'mean')}, worst {vs(cb, 'reactive (tuned)')}"),
+        ("DRMARL with Q_CB beats the tuned induction rule (mean and worst group)", both(cb, TUNED_INDUCTION),
+         f"mean {vs(cb, TUNED_INDUCTION, 'mean')}, worst {vs(cb, TUNED_INDUCTION)}"),
         ("DRMARL with Q_CB beats the static plan made without knowing the group (worst group)",
-         w("DRMARL (with Q_CB)") < s["static (mixture forecast)"]["worst"],
-         f"{w('DRMARL (with Q_CB)'):.2f}% vs {s['static (mixture forecast)']['worst']:.2f}%"),
+         w(cb) < s["static (mixture forecast)"]["worst"], vs(cb, "static (mixture forecast)")),
     ])
 
 

@@ -55,10 +55,11 @@ def keep_sections(path: Path, text: str) -> str:
 
 
 def build(plan: Plan, runs: Path, out: Path, retrain: bool, only: str | None = None, engine: str = "serial",
-          address: str | None = None, num_cpus: int | None = None) -> Path:
+          address: str | None = None, num_cpus: int | None = None, train_only: bool = False) -> Path | None:
     """Train (or reuse) and evaluate what ``plan`` asks for, and write the document and its figures to ``out``.
 
-    The training runs go through one sweep (``engine``: serial, or ray on a local cluster or at ``address``)."""
+    The training runs go through one sweep (``engine``: serial, or ray on a local cluster or at ``address``);
+    ``train_only`` stops after it (None), so a long training can run apart from the evaluation."""
     out.mkdir(parents=True, exist_ok=True)
     runs.mkdir(parents=True, exist_ok=True)
     log = BuildLog(runs / "report.log")
@@ -69,6 +70,9 @@ def build(plan: Plan, runs: Path, out: Path, retrain: bool, only: str | None = N
     for floor in floors:
         (simplified_paths if floor == "simplified" else large_paths)(plan, runset)
     runset.sweep(engine, address, retrain, num_cpus)
+    if train_only:
+        log(f"trained (or reused) {len(runset.specs)} runs; --train-only: no document written")
+        return None
     body = []
     if "simplified" in floors:
         body += simplified_markdown(compute_simplified(plan, runset), out)
@@ -90,12 +94,13 @@ def main(argv=None) -> int:
     p.add_argument("--plan", default="full", choices=sorted(PLANS))
     p.add_argument("--only", choices=("simplified", "large_scale"), help="one floor, written to results_<floor>.md")
     p.add_argument("--retrain", action="store_true")
+    p.add_argument("--train-only", action="store_true", help="train (or reuse) the runs, write no document")
     add_engine_arguments(p)
     args = p.parse_args(argv)
     engine = "serial" if args.serial else "ray"
     try:
         build(PLANS[args.plan], Path(args.runs), Path(args.out), args.retrain, args.only, engine, args.ray_address,
-              args.ray_cpus)
+              args.ray_cpus, train_only=args.train_only)
     except SweepError as exc:
         print(f"results: error: {exc}", file=sys.stderr)
         return 1
