@@ -68,10 +68,12 @@ ceiling: $(STAMP)
 ablation: $(STAMP)
 	$(PY) launch_scripts/private_netns.py -- $(PY) -m chute_mapper.reports.ablation --runs runs/ablation --out docs
 
-# copy the report's DRMARL (Q_CB) models into the package (what the mapper serves as 'default')
-# simplified: the report's DRMARL (Q_CB); large_scale: the shipping rule over the levers' runs (validation days only)
+# copy the models the shipping rule picks into the package (what the mapper serves as 'default')
+# the shipping rule on validation days only: simplified over the report's DRMARL runs, large_scale over the levers'
 models: $(STAMP)
-	$(PY) -m chute_mapper.reports.ship_models --runs runs/report --scenario simplified
+	$(PY) -m chute_mapper.reports.ship_models --scenario simplified --choose runs/report/simplified/seed_*/drmarl_cb \
+		runs/report/simplified/seed_*/drmarl_exhaustive runs/report/simplified/seed_*/drmarl_random \
+		--reproduce "$(PY) launch_scripts/private_netns.py -- $(PY) -m chute_mapper.reports.results --runs runs/report --out docs"
 	$(PY) -m chute_mapper.reports.ship_models --scenario large_scale --choose runs/levers/lockstep/seed* runs/levers/reactive_hint/seed* \
 		runs/levers/warm_start/seed* runs/levers/DQfD_during_RL/seed* runs/levers/induction/seed* \
 		runs/levers/induction_rule/seed* runs/levers/lighter_imitation/seed* runs/levers/Q_CB_online/seed* \

@@ -25,7 +25,10 @@ def test_the_default_models_are_drmarl_fit_their_floor_and_say_how_they_were_cho
         pool = ([r for r in rows if r.get("beats_every_tuned_rule")] or [r for r in rows if r["beats_tuned_reactive"]]
                 or rows)
         assert (chosen["worst"], chosen["mean"]) == min((r["worst"], r["mean"]) for r in pool)
-        assert "chute_mapper.reports.levers" in shipped["reproduce"]
+        # the report that trains the candidates: the levers' runs (large floor), the results report's (simplified)
+        report = {"large_scale": "chute_mapper.reports.levers", "simplified": "chute_mapper.reports.results"}[name]
+        assert report in shipped["reproduce"]
+        assert all(r["path"].startswith("runs/levers/" if name == "large_scale" else "runs/report/") for r in rows)
     else:
         assert shipped["reproduce"].startswith("chute-mapper train --algo drmarl --group-selection cb")
     assert mf.evaluation["mean_recirculation_rate"] > 0
