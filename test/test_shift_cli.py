@@ -81,7 +81,10 @@ def test_the_demo_bag_holds_the_mappers_live_monitor_and_shift_prints_it_next_to
     assert sorted(day.shift) == list(range(132)) and day.guard_switches == 0
     assert main(["shift", str(ROOT / "bags" / "demo")]) == 0
     text = capsys.readouterr().out
-    assert "recorded by the mapper: guard tuned_reactive, not flagged; 0 switch(es), 0 of 132 decisions by" in text
+    from chute_mapper.ros.params import MAPPER_PARAMS
+
+    guard = MAPPER_PARAMS["guard"].default  # make bags records the demo with the mapper's defaults
+    assert f"recorded by the mapper: guard {guard}, not flagged; 0 switch(es), 0 of 132 decisions by" in text
     rows = [line.split() for line in text.splitlines() if line.strip()[:5].rstrip().endswith(":00")]
     assert len(rows) == 11 and all(r[2] == r[3] for r in rows)  # the mapper's live statistic is the one run here
 

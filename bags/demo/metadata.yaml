@@ -2,7 +2,7 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   relative_file_paths:
-  - demo_0.mcap
+  - demo_bag_0.mcap
   duration:
     nanoseconds: 39600000000000
   starting_time:
@@ -254,7 +254,7 @@ rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
   files:
-  - path: demo_0.mcap
+  - path: demo_bag_0.mcap
     starting_time:
       nanoseconds_since_epoch: 1736143200000000000
     duration:
@@ -262,5 +262,5 @@ rosbag2_bagfile_information:
     message_count: 929
   custom_data:
     recorded_by: chute_mapper recorder
-    closed_at: '2026-12-14T07:34:23+00:00'
+    closed_at: '2026-12-14T13:55:52+00:00'
   ros_distro: jazzy
