@@ -2,7 +2,7 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   relative_file_paths:
-  - demo_bag_0.mcap
+  - demo_0.mcap
   duration:
     nanoseconds: 39600000000000
   starting_time:
@@ -254,7 +254,7 @@ rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
   files:
-  - path: demo_bag_0.mcap
+  - path: demo_0.mcap
     starting_time:
       nanoseconds_since_epoch: 1736143200000000000
     duration:
