@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from chute_mapper.learning.learned_policy import load_policy
-from chute_mapper.learning.model_io import load_model, read_manifest
+from chute_mapper.learning.model_io import load_model
 from chute_mapper.learning.training.cb_ceiling import hit_ceiling
-from chute_mapper.learning.training.config import default_train_config
+from chute_mapper.reports.runs import judging_config
 from chute_mapper.reports.sections import write_section
 from sim_node.scenario import Scenario
 
@@ -71,9 +71,7 @@ def measure(all_cases: list[Case], days: dict[str, int], draws: int, seed: int) 
     for c in all_cases:
         sc = Scenario.load(c.floor)
         policy = load_policy(c.policy, sc.config.floor)
-        trained = read_manifest(c.policy).training.config  # the run's own target (gamma, worst case)
-        cfg = default_train_config(c.floor).with_overrides(observation=policy.observation.name,
-                                                           gamma=trained["gamma"], worst_case=trained["worst_case"])
+        cfg = judging_config(c.floor, c.policy, policy.observation.name)
         cb = load_model(c.cb, sc.config.floor, kind="cb").net
         value = load_model(c.value, sc.config.floor).net
         h = hit_ceiling(sc, cfg, policy.net, days[c.floor], seed, draws, cb=cb, value_net=value)

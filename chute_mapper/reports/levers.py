@@ -30,7 +30,7 @@ from chute_mapper.mapping.evaluation import evaluate
 from chute_mapper.mapping.tuning import load_tuned
 from chute_mapper.reports.claims import paired
 from chute_mapper.reports.compute import group_rates
-from chute_mapper.reports.runs import RunSet, validation_curve
+from chute_mapper.reports.runs import RunSet, judging_config, validation_curve
 from chute_mapper.reports.sections import write_section
 from chute_mapper.sweep.engine import SweepError, add_engine_arguments
 from sim_node.scenario import Scenario
@@ -194,9 +194,7 @@ def _hit_rate(run: Path, policy, sc: Scenario, days: int, seed: int) -> float | 
     if not (run / "q_cb_online" / "manifest.json").is_file():
         return None
     cb = load_model(run / "q_cb_online", sc.config.floor, kind="cb").net
-    trained = read_manifest(run).training.config  # what judges Q_CB: the run's own target (gamma, worst case)
-    cfg = default_train_config(sc.name).with_overrides(observation=policy.observation.name, gamma=trained["gamma"],
-                                                       worst_case=trained["worst_case"])
+    cfg = judging_config(sc.name, run, policy.observation.name)
     return evaluate_cb(sc, cfg, cb, policy.net, days=days, seed=seed).argmin_hit_rate
 
 

@@ -8,7 +8,7 @@ import datetime as dt
 from pathlib import Path
 
 from chute_mapper.learning.model_io import read_manifest
-from chute_mapper.learning.training.config import TrainConfig
+from chute_mapper.learning.training.config import TrainConfig, default_train_config
 from chute_mapper.sweep.engine import check, run_plan
 from chute_mapper.sweep.jobs import Plan, TrainSpec
 from sim_node.scenario import Scenario
@@ -98,6 +98,14 @@ def wall_s(path: Path) -> float:
     """A run's training wall time, including the runs it trained first (DRMARL with Q_CB: MARL and Q_CB)."""
     t = read_manifest(path).training
     return t.wall_s + t.prerequisite_wall_s
+
+
+def judging_config(scenario: str, run: Path, observation: str) -> TrainConfig:
+    """What judges a run's Q_CB: the floor's defaults with the policy's observation and the run's own target
+    (gamma, worst case), as it was trained."""
+    trained = read_manifest(run).training.config
+    return default_train_config(scenario).with_overrides(observation=observation, gamma=trained["gamma"],
+                                                         worst_case=trained["worst_case"])
 
 
 def own_and_prerequisite_s(path: Path) -> tuple[float, float]:

@@ -10,6 +10,7 @@ plus gamma times the MARL policy's value of the next state (``worst_case: return
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
@@ -29,6 +30,7 @@ from chute_mapper.learning.training.groups import group_targets
 from chute_mapper.learning.training.learner import state_values
 from chute_mapper.learning.training.loop import linear_schedule, net_shape, reward_scale
 from chute_mapper.learning.training.replay import ReplayBuffer
+from sim_node.floor import BatchedStep, Floor, FloorObservation
 from sim_node.scenario import Scenario
 
 CB_SEED_TAG = 130363
@@ -161,33 +163,60 @@ class CBEvaluation:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
+@dataclass(frozen=True)
+class JudgedStep:
+    """One step of the greedy days Q_CB is judged on: the state, the action, that (state, action) advanced under
+    every group, their targets (the truth whose argmin is the worst group) and the scoring of any batched step."""
+
+    floor: Floor
+    obs: FloorObservation
+    features: np.ndarray
+    actions: np.ndarray
+    batched: BatchedStep
+    truth: np.ndarray  # (G,)
+    score: Callable[[BatchedStep], np.ndarray]
+
+
+@torch.no_grad()
+def judged_steps(scenario: Scenario, cfg: TrainConfig, policy_net: SharedQNet, days: int, seed: int,
+                 value_net: SharedQNet | None = None) -> Iterator[JudgedStep]:
+    """``policy_net``'s greedy days from ``seed``, step by step; after the caller is done with a step the day goes
+    on under its own group. With worst_case 'return' the truth's bootstrap is ``value_net`` (default
+    ``policy_net``)."""
+    floor = scenario.floor()
+    G = len(scenario.groups)
+    controller = VDNController(policy_net.eval(), scenario.config.floor,
+                               observation=training_observation(cfg.observation, scenario.name))
+    value = marl_value(policy_net if value_net is None else value_net) if cfg.worst_case == "return" else None
+    scale = reward_scale(scenario)
+
+    def score(batched: BatchedStep) -> np.ndarray:
+        return group_targets(floor, batched, scale, cfg.gamma, value, controller.observation)
+
+    rng = np.random.default_rng([seed, EVAL_SEED_TAG])
+    for d in range(days):
+        obs = floor.reset([seed, EVAL_SEED_TAG, d], int(rng.integers(G)))
+        while not floor.done:
+            feats = controller.features(obs)
+            a = controller.greedy(obs, feats)
+            batched = floor.step_all_groups(a)
+            yield JudgedStep(floor, obs, feats, a, batched, score(batched), score)
+            floor.commit(batched, floor.group)  # the day goes on under its own group (copy g is group g)
+            obs = floor.observe()
+
+
 @torch.no_grad()
 def evaluate_cb(scenario: Scenario, cfg: TrainConfig, cb: BanditNet, policy_net: SharedQNet, days: int, seed: int,
                 value_net: SharedQNet | None = None) -> CBEvaluation:
     """Q_CB on the greedy trajectories of ``policy_net``; with worst_case 'return' the truth's bootstrap is
     ``value_net`` (default ``policy_net``): pass the MARL policy Q_CB was trained with to judge it on another
     policy's states against the same target."""
-    floor = scenario.floor()
-    fcfg = scenario.config.floor
-    G = len(scenario.groups)
-    controller = VDNController(policy_net.eval(), fcfg, observation=training_observation(cfg.observation,
-                                                                                         scenario.name))
-    value = marl_value(policy_net if value_net is None else value_net) if cfg.worst_case == "return" else None
-    scale = reward_scale(scenario)
-    rng = np.random.default_rng([seed, EVAL_SEED_TAG])
+    step_minutes = scenario.config.floor.step_minutes
     rows = []
-    for d in range(days):
-        obs = floor.reset([seed, EVAL_SEED_TAG, d], int(rng.integers(G)))
-        while not floor.done:
-            feats = controller.features(obs)
-            a = controller.greedy(obs, feats)
-            pred = bandit_values(cb, feats, a)
-            batched = floor.step_all_groups(a)
-            true = group_targets(floor, batched, scale, cfg.gamma, value, controller.observation)
-            hour = int(obs.step * fcfg.step_minutes // 60)
-            rows.append((hour, np.abs(pred - true), true, int(np.argmin(pred)), int(np.argmin(true))))
-            floor.commit(batched, floor.group)  # the day goes on under its own group (copy g is group g)
-            obs = floor.observe()
+    for st in judged_steps(scenario, cfg, policy_net, days, seed, value_net):
+        pred = bandit_values(cb, st.features, st.actions)
+        hour = int(st.obs.step * step_minutes // 60)
+        rows.append((hour, np.abs(pred - st.truth), st.truth, int(np.argmin(pred)), int(np.argmin(st.truth))))
     err = np.stack([r[1] for r in rows])
     true = np.stack([r[2] for r in rows])
     pick = np.array([r[3] for r in rows])

@@ -19,13 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from chute_mapper.learning.observation import training_observation
 from chute_mapper.learning.qnet import BanditNet, SharedQNet, bandit_values
-from chute_mapper.learning.training.cb import EVAL_SEED_TAG, marl_value
+from chute_mapper.learning.training.cb import judged_steps
 from chute_mapper.learning.training.config import TrainConfig
-from chute_mapper.learning.training.controller import VDNController
-from chute_mapper.learning.training.groups import group_targets
-from chute_mapper.learning.training.loop import reward_scale
 from sim_node.floor import Floor
 from sim_node.induction import DayNoise
 from sim_node.scenario import Scenario
@@ -71,40 +67,25 @@ def hit_ceiling(scenario: Scenario, cfg: TrainConfig, policy_net: SharedQNet, da
     ``noise`` replaces the fresh draws (a test hands back the day's own noise: the ceiling is then 1)."""
     if draws < 1:
         raise ValueError(f"draws must be at least 1, got {draws}")
-    floor, G = scenario.floor(), len(scenario.groups)
-    controller = VDNController(policy_net.eval(), scenario.config.floor,
-                               observation=training_observation(cfg.observation, scenario.name))
-    value = marl_value(policy_net if value_net is None else value_net) if cfg.worst_case == "return" else None
-    scale, source = reward_scale(scenario), noise or fresh_noise(seed)
-    rng = np.random.default_rng([seed, EVAL_SEED_TAG])  # evaluate_cb's days
-
-    def targets(batched):
-        return group_targets(floor, batched, scale, cfg.gamma, value, controller.observation)
-
+    G, source = len(scenario.groups), noise or fresh_noise(seed)
     realised_worst, expected_worst, mode_worst, picks = [], [], [], []
-    for d in range(days):
-        obs = floor.reset([seed, EVAL_SEED_TAG, d], int(rng.integers(G)))
-        while not floor.done:
-            feats = controller.features(obs)
-            a = controller.greedy(obs, feats)
-            batched = floor.step_all_groups(a)
-            snap = floor.snapshot()
-            expected, times_worst = np.zeros(G), np.zeros(G)
-            for k in range(draws):
-                floor.restore(dataclasses.replace(snap, noise=source(floor, obs.step, k)))
-                t = targets(floor.step_all_groups(a))
-                expected += t
-                times_worst[np.argmin(t)] += 1
-            floor.restore(snap)
-            realised_worst.append(int(np.argmin(targets(batched))))
-            expected_worst.append(int(np.argmin(expected)))
-            # the mode; among groups worst equally often, the one worst in expectation
-            tied = np.flatnonzero(times_worst == times_worst.max())
-            mode_worst.append(int(tied[np.argmin(expected[tied])]))
-            if cb is not None:
-                picks.append(int(np.argmin(bandit_values(cb, feats, a))))
-            floor.commit(batched, floor.group)
-            obs = floor.observe()
+    for st in judged_steps(scenario, cfg, policy_net, days, seed, value_net):  # evaluate_cb's days and truth
+        floor = st.floor
+        snap = floor.snapshot()
+        expected, times_worst = np.zeros(G), np.zeros(G)
+        for k in range(draws):
+            floor.restore(dataclasses.replace(snap, noise=source(floor, st.obs.step, k)))
+            t = st.score(floor.step_all_groups(st.actions))
+            expected += t
+            times_worst[np.argmin(t)] += 1
+        floor.restore(snap)
+        realised_worst.append(int(np.argmin(st.truth)))
+        expected_worst.append(int(np.argmin(expected)))
+        # the mode; among groups worst equally often, the one worst in expectation
+        tied = np.flatnonzero(times_worst == times_worst.max())
+        mode_worst.append(int(tied[np.argmin(expected[tied])]))
+        if cb is not None:
+            picks.append(int(np.argmin(bandit_values(cb, st.features, st.actions))))
     real, exp_ = np.array(realised_worst), np.array(expected_worst)
     pick = np.array(picks) if cb is not None else None
     return HitCeiling(
