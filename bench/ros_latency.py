@@ -36,7 +36,7 @@ rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
 stop = []
 signal.signal(signal.SIGINT, lambda *_: stop.append(1)); signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
 n = rclpy.create_node("bare_echo")
-pub = n.create_publisher(Int32MultiArray, "/bench/echo_back", T.qos(T.FLOOR_STATE))
+pub = n.create_publisher(Int32MultiArray, "/bench/echo_back", T.qos(T.FLOOR_STATE, durable=True))  # as node_runtime
 n.create_subscription(Int32MultiArray, "/bench/echo", pub.publish, T.qos(T.FLOOR_STATE))
 print("READY echo", flush=True)
 while not stop:
@@ -113,7 +113,7 @@ def ping(msg, echoes: int, warm_up: int = 50) -> list[float]:
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("bench_pinger")
     got, rtts = [], []
-    pub = node.create_publisher(Int32MultiArray, "/bench/echo", T.qos(T.FLOOR_STATE))
+    pub = node.create_publisher(Int32MultiArray, "/bench/echo", T.qos(T.FLOOR_STATE, durable=True))
     sub = node.create_subscription(Int32MultiArray, "/bench/echo_back", lambda m: got.append(time.perf_counter()),
                                    T.qos(T.FLOOR_STATE))
     end = time.monotonic() + 30

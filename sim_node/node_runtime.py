@@ -117,17 +117,20 @@ def parameters(node: Node, specs: dict[str, Param], on_change: Callable[[str, An
 
 def publisher(node: Node, topic: str, depth: int | None = None, namespace: str | None = None):
     """A publisher on a contract topic, with the topic's message type and QoS (sim_node/topics.py), under its
-    relative name (in the node's namespace), or resolved in ``namespace`` when one is given."""
+    relative name (in the node's namespace), or resolved in ``namespace`` when one is given. It keeps its last
+    ``depth`` messages for a reader that asks for them late (``subscription(..., catch_up=True)``)."""
     name = T.relative(topic) if namespace is None else T.resolve(topic, namespace)
-    return node.create_publisher(T.message_class(T.TYPES[topic]), name, T.qos(topic, depth))
+    return node.create_publisher(T.message_class(T.TYPES[topic]), name, T.qos(topic, depth, durable=True))
 
 
 def subscription(node: Node, topic: str, callback, depth: int | None = None, raw: bool = False,
-                 namespace: str | None = None):
+                 namespace: str | None = None, catch_up: bool = False):
     """A subscription to a contract topic, with its message type and QoS; ``raw``: serialised bytes;
-    ``namespace``: as for ``publisher``."""
+    ``namespace``: as for ``publisher``; ``catch_up``: also what each publisher sent before this subscription
+    matched it (up to its depth), as the recorder wants."""
     name = T.relative(topic) if namespace is None else T.resolve(topic, namespace)
-    return node.create_subscription(T.message_class(T.TYPES[topic]), name, callback, T.qos(topic, depth), raw=raw)
+    profile = T.qos(topic, depth, durable=catch_up)
+    return node.create_subscription(T.message_class(T.TYPES[topic]), name, callback, profile, raw=raw)
 
 
 @contextmanager

@@ -125,10 +125,15 @@ STEP_DEPTH = 200  # per-step topics: a reader (the recorder) may fall this many 
 RECORDER_DEPTH = 2000
 
 
-def qos(topic: str, depth: int | None = None):
+def qos(topic: str, depth: int | None = None, durable: bool = False):
     """rclpy QoS profile of a topic (reliable, keep last; transient local for the latched ones).
 
-    ``depth`` overrides the history depth (the recorder keeps a deeper queue than the nodes)."""
+    ``depth`` overrides the history depth (the recorder keeps a deeper queue than the nodes). ``durable``: transient
+    local for a per-step topic too. Every publisher offers it (it keeps its last ``depth`` messages), and a reader
+    that asks for it (the recorder) is sent what was published before it matched the publisher: DDS matches each
+    pair of endpoints on its own, so a restarted mapper may answer before the recorder has matched its new
+    publisher. The other readers stay volatile (they want only what comes after they joined); a volatile
+    publisher outside this contract cannot serve a durable reader (DDS calls them incompatible)."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     if topic in LATCHED:
@@ -143,7 +148,7 @@ def qos(topic: str, depth: int | None = None):
         depth=depth or STEP_DEPTH,
         history=HistoryPolicy.KEEP_LAST,
         reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.VOLATILE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if durable else DurabilityPolicy.VOLATILE,
     )
 
 

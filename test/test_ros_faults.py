@@ -130,13 +130,11 @@ def test_a_mapper_killed_under_the_launcher_is_restarted_and_the_day_completes(r
     print(f"mapper killed after {killed_at} steps; fallback steps {flags.sum()} (steps {first}.."
           f"{first + resumed[0] - 1}); the restarted mapper answered from step {first + resumed[0]}")
     _answers_logged_at_their_step(tmp_path / "run" / "bag")
-    # every applied answer is in the bag, but the recorder may miss the restarted mapper's first few: it discovers
-    # the new publisher while that mapper already answers (the known gap: no readiness check covers the recorder's
-    # subscription to the mapper's topics, docs/reliability.md)
+    # every applied answer is in the bag, the restarted mapper's first ones too: the recorder discovers the new
+    # publisher while that mapper already answers, and is sent what it published before the match
     recorded = {step for step, _, _ in _bag_tables(tmp_path / "run" / "bag", T.ASSIGNMENT)}
-    back = first + int(resumed[0])
     lost = [int(t) for t in np.flatnonzero(flags == 0) if int(t) not in recorded]
-    assert all(back <= t < back + 5 for t in lost), (lost, back)
+    assert lost == []
 
 
 @pytest.mark.slow
@@ -169,11 +167,16 @@ def test_a_recorder_killed_under_the_launcher_writes_a_new_segment_and_the_old_o
     counts = {t.name: t.count for t in info(seg).topics}  # the new segment was closed: it opens as a bag
     assert counts["/floor/info"] == 1 and counts["/floor/day_metrics"] == 1  # latched: the new segment has them
     assert before == list(range(len(before))) and 0 < len(before) <= killed_at
-    assert after == list(range(after[0], 132)) and after[0] > before[-1]  # from its start to the day's end
-    lost = after[0] - before[-1] - 1
+    # the new segment starts with what the sim's publisher still held (its last 200 states: the whole day so far),
+    # so no step is in neither segment; the overlap is written twice
+    assert after == list(range(after[0], 132)) and after[0] <= before[-1] + 1
     print(f"recorder killed after {killed_at} steps: segment 0 recovers steps 0..{before[-1]}, segment 1 holds "
-          f"{after[0]}..131; {lost} steps in neither ({lost * 0.1:.1f} s of wall time)")
-    assert lost < 60
+          f"{after[0]}..131")
+    assert after[0] == 0
+    from chute_mapper.bag.recorded import read_days
+
+    (whole,) = read_days(seg)  # the restarted recorder's segment holds the complete day: training can use it
+    assert whole.day == 0 and whole.arrivals.shape[0] == 132
 
 
 def test_the_sims_death_ends_the_launchers_run_with_a_clear_message(tmp_path):
@@ -263,6 +266,39 @@ def test_a_stopped_day_ends_its_bag_at_the_last_step_that_ran_and_says_it_was_ab
     assert "aborted after" in sim.output()
 
 
+# ---------------------------------------------------------------------------------------------- late joiners
+def test_a_recorder_that_matches_a_publisher_late_still_records_what_it_sent_and_other_readers_do_not(ros, tmp_path):
+    """Every contract publisher keeps its last messages for a reader that asks for them (the recorder): a mapper
+    that answers before the recorder has matched its publisher loses nothing from the bag. A node's own
+    subscription stays volatile: it hears only what comes after it joined."""
+    from chute_mapper.bag.bagfile import messages
+    from sim_node.node_runtime import publisher
+
+    pub = publisher(ros, T.ASSIGNMENT)
+    n_dest = 3
+    for step in range(5):
+        answer = {"step": np.full(n_dest, step), "day": np.zeros(n_dest, int), "new_chutes": np.arange(n_dest) + step}
+        pub.publish(T.table_msg(T.ASSIGNMENT_FIELDS, answer, n_dest))
+    heard = []
+    sub = subscription(ros, T.ASSIGNMENT, heard.append)  # joins after the five
+    env = ros_env(DOMAIN, tmp_path / "ros_log")
+    bag = tmp_path / "bag"
+    rec = NodeProcess.node("recorder", "recorder", {"output": str(bag), "topics": [T.relative(T.ASSIGNMENT)]},
+                           env, tmp_path)
+    try:
+        rec.wait_ready(90)
+        wait_until(lambda: pub.get_subscription_count() >= 2, 60, "the recorder to match the test's publisher")
+        time.sleep(1.5)  # the five are sent to the recorder on the match; what the volatile reader would get, too
+    finally:
+        assert rec.stop() == 0, rec.tail()
+        ros.destroy_subscription(sub)
+        ros.destroy_publisher(pub)
+    recorded = [T.parse_table(m) for _, _, _, m in messages(bag, [T.ASSIGNMENT])]
+    assert [int(t["step"][0]) for t in recorded] == list(range(5))
+    assert all((t["new_chutes"] == np.arange(n_dest) + int(t["step"][0])).all() for t in recorded)
+    assert heard == []
+
+
 # ---------------------------------------------------------------------------------------------- log times
 def test_in_a_recorded_lockstep_day_every_answer_is_logged_at_its_step_before_the_outcome(ros, tmp_path):
     from chute_mapper.bag.bagfile import info
@@ -274,10 +310,8 @@ def test_in_a_recorded_lockstep_day_every_answer_is_logged_at_its_step_before_th
     sim = None
     try:
         rec.wait_ready(90)
-        # the sim waits for the recorder on its own topics, but nothing waits for the recorder to match the mapper's
-        # publishers (chute_assignment, mapper/latency): give them the time before the sim (and so the day) starts
-        wait_until(lambda: ros.count_publishers(T.ASSIGNMENT) >= 1, 90, "the mapper's assignment publisher")
-        time.sleep(2.0)
+        # the sim waits for the recorder on its own topics; nothing waits for the recorder to match the mapper's
+        # publishers (chute_assignment, mapper/latency): what they sent before the match reaches it all the same
         sim = NodeProcess.node("sim", "sim_node", {
             "scenario": "large_scale", "days": 1, "exit_when_done": True, "wait_for_mapper_s": 120.0,
             "wait_for_subscribers": ["recorder"], "wait_for_subscribers_s": 120.0}, env, tmp_path)

@@ -42,7 +42,7 @@ class RecorderNode(Node):
         self.bag_names: dict[str, str] = {}  # contract topic -> its name on the graph and in the bag
         for t in self.topics:
             depth = None if t in T.LATCHED else T.RECORDER_DEPTH
-            sub = subscription(self, t, self._callback(t), depth, raw=True)
+            sub = subscription(self, t, self._callback(t), depth, raw=True, catch_up=True)
             self.bag_names[t] = sub.topic_name  # resolved by rcl in this node's namespace, remappings applied
             self.writer.add_topic(sub.topic_name, T.TYPES[t], bag_qos(t))
         self.create_timer(float(p["flush_period_s"]), self.writer.flush)
