@@ -58,3 +58,35 @@ def test_the_documented_ceiling_is_its_commands_output():
     assert section == "\n".join(cb_ceiling.markdown(m))
     assert {r["floor"] for r in m["rows"]} == {"simplified", "large_scale"}
     assert all(r["ceiling"] <= 1.0 and r["steps"] > 0 for r in m["rows"])
+
+
+
+@pytest.mark.parametrize("worst_case", ["reward", "return"])
+def test_full_feedback_observes_every_groups_truth_and_the_day_goes_on_as_under_bandit_feedback(simplified, nets,
+                                                                                                 worst_case):
+    """cb.feedback: full sees, for a step's (state, action), the targets Q_CB is judged against; its entry for the
+    group the step ran under is what bandit feedback sees, and the day continues identically."""
+    import numpy as np
+
+    from chute_mapper.learning.training.cb import feedback_step, judged_steps, marl_value
+    from chute_mapper.learning.training.controller import VDNController
+    from chute_mapper.learning.training.loop import reward_scale
+
+    base, policy, _ = nets
+    cfg = base.with_overrides(worst_case=worst_case)
+    value = marl_value(policy) if worst_case == "return" else None
+    controller = VDNController(policy.eval(), simplified.config.floor)
+    scale, G = reward_scale(simplified), len(simplified.groups)
+    steps = 0
+    for st in judged_steps(simplified, cfg, policy, days=1, seed=5):
+        g = steps % G
+        snap = st.floor.snapshot()
+        after_full, y_full = feedback_step(st.floor, st.actions, g, True, scale, cfg.gamma, value, controller)
+        st.floor.restore(snap)
+        after_bandit, y_bandit = feedback_step(st.floor, st.actions, g, False, scale, cfg.gamma, value, controller)
+        st.floor.restore(snap)
+        np.testing.assert_allclose(y_full, st.truth, rtol=1e-6, atol=1e-9)
+        assert y_full[g] == pytest.approx(y_bandit, rel=1e-6, abs=1e-9)
+        assert (after_full.features() == after_bandit.features()).all()
+        steps += 1
+    assert steps == simplified.config.floor.n_steps

@@ -124,6 +124,9 @@ def test_train_config_yaml_errors_name_the_field(tmp_path):
         load_train_config(p)
     p.write_text("cb: {episodes: 7}\n")
     assert load_train_config(p).cb.episodes == 7
+    p.write_text("cb: {feedback: partial}\n")
+    with pytest.raises(ConfigError, match="feedback must be one of bandit, full, got 'partial'"):
+        load_train_config(p)
 
 
 @pytest.mark.slow
@@ -166,6 +169,18 @@ def test_drmarl_cb_without_a_predictor_trains_the_prerequisites(tmp_path, simpli
     m = read_manifest(tmp_path / "d")
     assert m.training.prerequisite_wall_s > 0
     assert read_manifest(tmp_path / "d" / "prereq_cb").kind == "cb"
+
+
+def test_q_cb_with_full_feedback_trains_and_records_its_setting(tmp_path, simplified):
+    args = ["--scenario", "simplified", "--episodes", "2", "--no-progress", "--summary-days", "1"]
+    cfg_file = tmp_path / "cfg.yaml"
+    cfg_file.write_text("cb: {episodes: 2, feedback: full}\n")
+    assert main(["train", "--algo", "drmarl", "--group-selection", "cb", "--config", str(cfg_file),
+                 "--out", str(tmp_path / "d"), *args]) == 0
+    cb = read_manifest(tmp_path / "d" / "prereq_cb")
+    assert cb.kind == "cb" and cb.training.config["cb"]["feedback"] == "full"
+    rows = (tmp_path / "d" / "prereq_cb" / "cb_curves.csv").read_text().splitlines()
+    assert len(rows) == 1 + 2  # a header and one row per episode
 
 
 def test_bad_train_requests_are_one_line_errors(tmp_path, capsys, simplified):

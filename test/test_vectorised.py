@@ -191,13 +191,15 @@ def _online_selector(sc, cfg, seed=4):
 
     torch.manual_seed(seed)
     cb = BanditNet(net_shape(sc, cfg, tuple(cfg.cb.hidden)), len(sc.groups))
-    return OnlineBanditGroups(cb, cfg, reward_scale(sc), seed=[seed, 6], probe_every=3)
+    return OnlineBanditGroups(cb, cfg.with_cb(probe_every=3), reward_scale(sc), seed=[seed, 6])
 
 
-def test_online_q_cb_learns_during_drmarl_logs_its_hit_rate_and_resumes(tmp_path, simplified):
+@pytest.mark.parametrize("feedback", ["bandit", "full"])
+def test_online_q_cb_learns_during_drmarl_logs_its_hit_rate_and_resumes(tmp_path, simplified, feedback):
     sc = simplified
     cfg = default_train_config("simplified").with_overrides(episodes=8, n_envs=2, learning_starts=20, eval_every=4,
-                                                            checkpoint_every=4, buffer_size=500)
+                                                            checkpoint_every=4, buffer_size=500
+                                                            ).with_cb(feedback=feedback)
     before = {k: v.clone() for k, v in _online_selector(sc, cfg).cb.state_dict().items()}
     sel = _online_selector(sc, cfg)
     whole = train_vdn(sc, cfg, sel, 7, eval_groups=[0, 4, 8], curves_csv=tmp_path / "w.csv", progress=False,
@@ -206,6 +208,10 @@ def test_online_q_cb_learns_during_drmarl_logs_its_hit_rate_and_resumes(tmp_path
     rates = [r["group_hit_rate"] for r in whole.curves]
     assert all(0.0 <= r <= 1.0 for r in rates) and sel.probes == -(-8 * sc.config.floor.n_steps // 3)
     assert whole.simulated_steps == 8 * 10 + sel.probes * (len(sc.groups) - 1)  # a probe runs every group
+    if feedback == "full":  # every probe's targets for all groups are kept and fitted
+        assert len(sel.full_buffer) == sel.probes and sel.full_buffer.arrays[3].shape[1:] == (len(sc.groups),)
+    else:
+        assert sel.full_buffer is None
 
     sel2 = stop_after(_online_selector(sc, cfg), 5)
     with pytest.raises(Stop):

@@ -7,7 +7,8 @@ Issue 10 asks Q_CB to name a step's true worst group at >= 80 % of steps. The tr
 targets on one draw of the step's packages, which the predictor cannot see; ``cb_ceiling.hit_ceiling`` measures
 what seeing the state allows. Each row is one trained policy with the Q_CB that guided it: the report's DRMARL
 (with Q_CB) (Q_CB fitted once on its MARL policy's states, Algorithm 1) on the MARL policy's states and on its
-own, and the levers' runs whose Q_CB was refitted online on the policy's own states. The numbers go to
+own, the levers' simplified runs whose Q_CB was fitted once with full feedback (``cb.feedback: full``), on the
+same two, and the levers' runs whose Q_CB was refitted online on the policy's own states. The numbers go to
 ``docs/cb_ceiling.json`` and a section of ``docs/learning_ablation.md`` (between the ``cb_ceiling`` markers).
 """
 
@@ -56,7 +57,15 @@ def cases(report: Path, levers: Path) -> list[Case]:
             seed, marl = int(d.parent.name.split("_")[1]), d / "prereq_cb" / "marl"
             out += [Case(floor, "DRMARL (with Q_CB), Q_CB fitted once", "MARL's", seed, marl, d / "prereq_cb", marl),
                     Case(floor, "DRMARL (with Q_CB), Q_CB fitted once", "its own", seed, d, d / "prereq_cb", marl)]
+    for d in sorted((levers / "qcb_simplified").glob("seed*/cb_full_feedback")):
+        seed, marl = int(d.parent.name[4:]), d / "prereq_cb" / "marl"
+        method = "DRMARL (with Q_CB), Q_CB fitted once with full feedback"
+        out += [Case("simplified", method, "MARL's", seed, marl, d / "prereq_cb", marl),
+                Case("simplified", method, "its own", seed, d, d / "prereq_cb", marl)]
     for slug, method in (("cb_online_per_agent", "DRMARL, Q_CB refitted online"),
+                         ("cb_online_full_feedback", "DRMARL, Q_CB refitted online with full feedback"),
+                         ("cb_online_full_feedback_probe2",
+                          "DRMARL, Q_CB refitted online with full feedback, probe every 2nd step"),
                          ("cb_online", "DRMARL (joint TD), Q_CB refitted online")):
         for d in sorted((levers / "qcb_simplified").glob(f"seed*/{slug}")):
             out.append(Case("simplified", method, "its own", int(d.parent.name[4:]), d, d / "q_cb_online", d))

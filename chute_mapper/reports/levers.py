@@ -101,6 +101,11 @@ QCB_METHODS: tuple[tuple[str, str, dict, str], ...] = (
     ("DRMARL (Q_CB, Algorithm 1 once)", "cb", {}, "cb_per_agent"),
     ("DRMARL (Q_CB refitted online)", "cb_online", {}, "cb_online_per_agent"),
     ("DRMARL (exhaustive)", "exhaustive", {}, "exhaustive_per_agent"),
+    ("DRMARL (Q_CB, Algorithm 1 once, full feedback)", "cb", {"cb": {"feedback": "full"}}, "cb_full_feedback"),
+    ("DRMARL (Q_CB refitted online, full feedback)", "cb_online", {"cb": {"feedback": "full"}},
+     "cb_online_full_feedback"),
+    ("DRMARL (Q_CB refitted online, full feedback, probe every 2nd step)", "cb_online",
+     {"cb": {"feedback": "full", "probe_every": 2}}, "cb_online_full_feedback_probe2"),
 )
 
 
@@ -111,10 +116,16 @@ def qcb_runs(runs: RunSet, seeds: list[int]) -> dict[tuple[str, int], Path]:
     """The simplified floor's DRMARL with Q_CB fitted once, refitted online, exhaustive, and exhaustive seeing the
     previous step's induction, per seed (defaults otherwise)."""
     sc, base = Scenario.load("simplified"), default_train_config("simplified")
-    return {(slug, s): runs("drmarl", sc, base.with_overrides(**settings), s,
+    return {(slug, s): runs("drmarl", sc, _qcb_config(base, settings), s,
                             runs.root / "qcb_simplified" / f"seed{s}" / slug, group_selection=sel,
                             command=f"(levers) simplified drmarl {slug}")
             for _, sel, settings, slug in QCB_METHODS for s in seeds}
+
+
+def _qcb_config(base: TrainConfig, settings: dict) -> TrainConfig:
+    """``base`` with a QCB_METHODS row's settings (its ``cb`` entry replaces some of Algorithm 1's settings)."""
+    rest = {k: v for k, v in settings.items() if k != "cb"}
+    return base.with_overrides(**rest).with_cb(**settings.get("cb", {}))
 
 
 def measure_qcb(paths: dict[tuple[str, int], Path], days: int, test_seed: int) -> dict:

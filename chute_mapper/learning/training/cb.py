@@ -5,6 +5,11 @@ Contexts (s, a) come from a trained MARL policy acting greedily; at each step a 
 output is regressed on what was observed (bandit feedback, eq. (16)). The regression target is the
 scaled team reward (``worst_case: reward``), or, for the large-scale approximation eq. (17), the reward
 plus gamma times the MARL policy's value of the next state (``worst_case: return``).
+
+``cb.feedback: full`` departs from Algorithm 1: the step is advanced under every group at once (the batched
+step exhaustive DRMARL uses) and every output is regressed on its own group's target; the day still goes on
+under g'. It costs one batched step per context instead of one step, during Q_CB's training only; DRMARL's
+training is then as cheap as with bandit feedback.
 """
 
 from __future__ import annotations
@@ -47,10 +52,13 @@ class Context(NamedTuple):
     y: float | np.ndarray  # scaled team reward (+ gamma V(s') for worst_case: return)
 
 
-def context_buffer(capacity: int, shape: NetShape, rng: np.random.Generator) -> ReplayBuffer[Context]:
-    """Q_CB's buffer; it samples with the trainer's own generator (the one that also draws the groups)."""
+def context_buffer(capacity: int, shape: NetShape, rng: np.random.Generator,
+                   n_groups: int | None = None) -> ReplayBuffer[Context]:
+    """Q_CB's buffer; it samples with the trainer's own generator (the one that also draws the groups).
+    ``n_groups``: each context holds every group's target (full feedback), not only g''s."""
     N, F = shape.n_agents, shape.n_features
-    fields = {"s": ((N, F), np.float32), "a": ((N,), np.int64), "g": ((), np.int64), "y": ((), np.float32)}
+    y_shape = () if n_groups is None else (n_groups,)
+    fields = {"s": ((N, F), np.float32), "a": ((N,), np.int64), "g": ((), np.int64), "y": (y_shape, np.float32)}
     return ReplayBuffer(Context, capacity, fields, rng)
 
 
@@ -91,7 +99,8 @@ def train_cb(
                                observation=observation)
     value = marl_value(marl_net) if cfg.worst_case == "return" else None
     scale = reward_scale(scenario)
-    buffer = context_buffer(ccfg.buffer_size, shape, rng)
+    full = ccfg.feedback == "full"
+    buffer = context_buffer(ccfg.buffer_size, shape, rng, G if full else None)
     total = ccfg.episodes * scenario.config.floor.n_steps
     action_eps_end = min(cfg.eps_end, ccfg.action_eps_start)
     result = CBResult(net, shape)
@@ -109,12 +118,8 @@ def train_cb(
                 eps = linear_schedule(ccfg.eps_start, ccfg.eps_end, 1.0, frac)
                 pred = bandit_values(net, feats, a, dtype=np.float32)
                 g = int(rng.integers(G)) if rng.random() < eps else int(np.argmin(pred))
-                out = floor.step(a, group=g)
-                y = float(out.rewards.sum()) * scale
-                obs = floor.observe()
-                if value is not None and not floor.done:
-                    y += cfg.gamma * float(value(controller.features(obs)[None], np.array([obs.budget]))[0])
-                errors.append(abs(pred[g] - y))
+                obs, y = feedback_step(floor, a, g, full, scale, cfg.gamma, value, controller)
+                errors.append(abs(pred[g] - (y[g] if full else y)))
                 buffer.add(Context(feats, a, g, y))
                 result.env_steps += 1
                 if len(buffer) >= ccfg.batch_size and result.env_steps % ccfg.train_every == 0:
@@ -135,10 +140,30 @@ def train_cb(
     return result
 
 
+def feedback_step(floor: Floor, a: np.ndarray, g: int, full: bool, scale: float, gamma: float,
+                  value: Callable | None, controller: VDNController) -> tuple[FloorObservation, float | np.ndarray]:
+    """Run one step under group ``g``; return the next observation and what Q_CB observes: the scaled team reward
+    (plus gamma V(s') for worst_case 'return'), for ``g`` only (bandit) or for every group (full, the truth
+    ``judged_steps`` gives). Either way the day goes on as ``floor.step(a, group=g)``."""
+    if full:
+        batched = floor.step_all_groups(a)
+        y = group_targets(floor, batched, scale, gamma, value, controller.observation)
+        floor.commit(batched, g)
+        return floor.observe(), y
+    out = floor.step(a, group=g)
+    y = float(out.rewards.sum()) * scale
+    obs = floor.observe()
+    if value is not None and not floor.done:
+        y += gamma * float(value(controller.features(obs)[None], np.array([obs.budget]))[0])
+    return obs, y
+
+
 def fit_step(net: BanditNet, opt: torch.optim.Optimizer, batch: Context, grad_clip: float) -> float:
-    """One regression step of eq. (16): only the output of the group each context ran under is fitted."""
+    """One regression step of eq. (16): only the output of the group each context ran under is fitted; with full
+    feedback (a target per group) every output."""
     p = net(torch.from_numpy(batch.s), torch.from_numpy(batch.a))
-    p = p.gather(1, torch.from_numpy(batch.g)[:, None]).squeeze(1)
+    if batch.y.ndim == 1:
+        p = p.gather(1, torch.from_numpy(batch.g)[:, None]).squeeze(1)
     loss = nn.functional.mse_loss(p, torch.from_numpy(batch.y))
     opt.zero_grad()
     loss.backward()

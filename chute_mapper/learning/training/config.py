@@ -10,6 +10,8 @@ from typing import Any, Literal
 
 from sim_node.config import ConfigError, from_mapping, load_yaml
 
+CB_FEEDBACK = ("bandit", "full")
+
 
 @dataclass(frozen=True)
 class CBConfig:
@@ -27,8 +29,19 @@ class CBConfig:
     # the MARL policy explores actions epsilon-greedily, epsilon decaying from action_eps_start to the
     # trainer's eps_end, so Q_CB also sees the contexts DRMARL's own exploration will produce (0: greedy)
     action_eps_start: float = 0.0
+    # bandit: only the group a step ran under is observed and fitted (Algorithm 1, eq. 16); full: every group's
+    # target on that (state, action) is observed (the simulator's batched step, as exhaustive DRMARL sees them) and
+    # every output fitted, during Q_CB's own training only (docs/learning_ablation.md)
+    feedback: str = "bandit"
+    # cb_online: every probe_every-th step of Algorithm 2 is advanced under every group to measure the hit rate on
+    # the policy's own states; with feedback: full those probes are also regressed on every group's target
+    probe_every: int = 10
 
     def __post_init__(self) -> None:
+        if self.feedback not in CB_FEEDBACK:
+            raise ConfigError(f"cb: feedback must be one of {', '.join(CB_FEEDBACK)}, got {self.feedback!r}")
+        if self.probe_every < 1:
+            raise ConfigError(f"cb: probe_every must be >= 1, got {self.probe_every}")
         if self.episodes < 1 or self.batch_size < 1 or self.buffer_size < self.batch_size:
             raise ConfigError("cb: episodes and batch_size must be >= 1 and buffer_size >= batch_size")
         if not (0 <= self.eps_end <= self.eps_start <= 1):

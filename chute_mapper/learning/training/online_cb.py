@@ -8,6 +8,9 @@ learning during Algorithm 2 from the same bandit feedback (eq. 16): each step ru
 return``) is regressed, one gradient step per environment step. Every ``probe_every``-th step the step is run
 under every group at once (the batched step) to measure whether argmin Q_CB was the true worst group: the hit
 rate on the policy's own states, logged per round in curves.csv. Those probes cost 1 + G single-group steps.
+With ``cb.feedback: full`` each probe's targets for every group are also kept (a second buffer) and regressed on
+all outputs, one more gradient step per environment step once that buffer holds a batch: the probes then teach
+Q_CB the policy's own states as well as measure it, at no extra simulation.
 """
 
 from __future__ import annotations
@@ -34,14 +37,16 @@ from sim_node.floor import StepOutcome
 class OnlineBanditGroups(BanditGroups):
     name = "cb_online"
 
-    def __init__(self, cb: BanditNet, cfg: TrainConfig, reward_scale: float, seed, probe_every: int = 10):
+    def __init__(self, cb: BanditNet, cfg: TrainConfig, reward_scale: float, seed):
         super().__init__(cb)
         self.cfg = cfg
         self.reward_scale = reward_scale
         self.rng = np.random.default_rng(seed)
         self.opt = torch.optim.Adam(cb.parameters(), lr=cfg.cb.lr)
         self.buffer = context_buffer(cfg.cb.buffer_size, cb.shape, self.rng)
-        self.probe_every = probe_every
+        self.full_buffer = (context_buffer(cfg.cb.buffer_size, cb.shape, self.rng, cb.n_groups)
+                            if cfg.cb.feedback == "full" else None)
+        self.probe_every = cfg.cb.probe_every
         self.value_fn: Callable | None = None  # the trainer binds its target network's V(s') (worst_case: return)
         self.observation = None  # the trainer sets the network's observation set
         self.steps = self.hits = self.probes = 0
@@ -63,6 +68,8 @@ class OnlineBanditGroups(BanditGroups):
             out = StepOutcome(*(np.asarray(x)[g] for x in (o.arrivals, o.inducted, o.sorted, o.recirculated,
                                                            o.released, o.rewards)))
             y, simulated = float(truth[g]), len(batched.groups)
+            if self.full_buffer is not None:
+                self.full_buffer.add(Context(features, actions, g, truth))
         else:
             out = floor.step(actions, group=g)
             y, simulated = float(out.rewards.sum()) * self.reward_scale, 1
@@ -71,8 +78,11 @@ class OnlineBanditGroups(BanditGroups):
                 y += self.cfg.gamma * float(value(self.observation.features(nxt)[None], np.array([nxt.budget]))[0])
         self.steps += 1
         self.buffer.add(Context(features, actions, g, y))
-        if len(self.buffer) >= self.cfg.cb.batch_size:
-            fit_step(self.cb, self.opt, self.buffer.sample(self.cfg.cb.batch_size), self.cfg.grad_clip)
+        B = self.cfg.cb.batch_size
+        if len(self.buffer) >= B:
+            fit_step(self.cb, self.opt, self.buffer.sample(B), self.cfg.grad_clip)
+        if self.full_buffer is not None and len(self.full_buffer) >= B:
+            fit_step(self.cb, self.opt, self.full_buffer.sample(B), self.cfg.grad_clip)
         return StepResult(out, g, simulated)
 
     def bind(self, observation, value_fn):
@@ -91,14 +101,21 @@ class OnlineBanditGroups(BanditGroups):
         t = {f"cb.{k}": v for k, v in self.cb.state_dict().items()}
         t.update({f"opt.{k}": v for k, v in optimizer_tensors(self.opt).items()})
         t.update({f"buffer.{k}": v for k, v in buffer_tensors(self.buffer).items()})
+        if self.full_buffer is not None:
+            t.update({f"full_buffer.{k}": v for k, v in buffer_tensors(self.full_buffer).items()})
         return t
 
     def state_meta(self) -> dict:
-        return {"steps": self.steps, "hits": self.hits, "probes": self.probes, "size": self.buffer.size,
+        meta = {"steps": self.steps, "hits": self.hits, "probes": self.probes, "size": self.buffer.size,
                 "pos": self.buffer.pos, "optimizer_groups": self.opt.state_dict()["param_groups"]}
+        if self.full_buffer is not None:
+            meta.update(full_size=self.full_buffer.size, full_pos=self.full_buffer.pos)
+        return meta
 
     def load_state(self, t: dict[str, torch.Tensor], meta: dict | None) -> None:
         self.cb.load_state_dict(prefixed(t, "cb."))
         load_optimizer(self.opt, prefixed(t, "opt."), meta["optimizer_groups"])
         load_buffer(self.buffer, prefixed(t, "buffer."), int(meta["size"]), int(meta["pos"]))
+        if self.full_buffer is not None:
+            load_buffer(self.full_buffer, prefixed(t, "full_buffer."), int(meta["full_size"]), int(meta["full_pos"]))
         self.steps, self.hits, self.probes = int(meta["steps"]), int(meta["hits"]), int(meta["probes"])
