@@ -107,10 +107,11 @@ def test_a_lever_whose_q_cb_was_refitted_online_shows_its_hit_rate():
 
 
 def test_the_simplified_goal_line_names_who_meets_it():
-    from chute_mapper.reports.levers import qcb_markdown
+    from chute_mapper.reports.levers import count_good_checkpoints, qcb_markdown
 
     def method(worsts, ref="DRMARL (exhaustive)"):
-        rows = [{"seed": s, "mean": w / 2, "worst": w, "validation_worst": w + 0.001} for s, w in enumerate(worsts)]
+        rows = [{"seed": s, "mean": w / 2, "worst": w, "validation_worst": w + 0.001,
+                 "validation_curve": [0.3, w + 0.001, 0.3]} for s, w in enumerate(worsts)]
         return {"selection": "exhaustive", "seeds": rows, "reference": ref,
                 "mean": {"mean": float(np.mean(worsts)) / 2, "se": 0.0},
                 "worst": {"mean": float(np.mean(worsts)), "se": 0.0},
@@ -119,7 +120,25 @@ def test_the_simplified_goal_line_names_who_meets_it():
     q = {"days_per_group": 2, "test_seed": 901, "static_own_group": {"mean": 0.01, "worst": 0.0305},
          "methods": {"DRMARL (exhaustive)": method([0.0304, 0.0304, 0.0310]),
                      "DRMARL (exhaustive), joint TD": method([0.0305, 0.0954, 0.0700])}}
+    q["eval_every"] = 10
+    count_good_checkpoints(q)
     text = "\n".join(qcb_markdown(q))
     assert ("is met by: DRMARL (exhaustive) (3.06 %, spread 0.06). Not met by: DRMARL (exhaustive), joint TD "
             "(6.53 %, spread 6.49).") in text
-    assert "| DRMARL (exhaustive) | 3.14–3.20 | 1.53 | 3.06 | 3.04–3.10 |" in text
+    # good checkpoints: at most 1 point above the best validation worst group (3.14 %): one of three on every seed
+    # but the joint TD's 9.64 % and 7.10 % ones
+    assert "| DRMARL (exhaustive) | 3.14–3.20 | 1/3, 1/3, 1/3 | 1.53 | 3.06 | 3.04–3.10 |" in text
+    assert "| DRMARL (exhaustive), joint TD | 3.15–9.64 | 1/3, 0/3, 0/3 |" in text
+    assert "(every 10 episodes) whose worst group is at most 1 point above the best any run here reaches (so at most " \
+           "4.14 %)" in text
+
+
+def test_a_q_cb_row_is_compared_with_exhaustive_selection_under_the_same_settings():
+    from chute_mapper.reports.levers import EXHAUSTIVE, QCB_METHODS, qcb_reference
+
+    assert qcb_reference("cb", {"td": "joint"}) == "DRMARL (exhaustive), joint TD"
+    assert qcb_reference("cb_online", {"cb": {"feedback": "full"}}) == EXHAUSTIVE  # Q_CB's settings aside
+    assert qcb_reference("cb", {"worst_case": "return"}) == "DRMARL (exhaustive), worst case of reward + γV (eq. 17)"
+    assert qcb_reference("exhaustive", {"td": "joint"}) == EXHAUSTIVE
+    labels = [label for label, _, _, _ in QCB_METHODS]
+    assert all(qcb_reference(sel, settings) in labels for _, sel, settings, _ in QCB_METHODS)

@@ -106,10 +106,27 @@ QCB_METHODS: tuple[tuple[str, str, dict, str], ...] = (
      "cb_online_full_feedback"),
     ("DRMARL (Q_CB refitted online, full feedback, probe every 2nd step)", "cb_online",
      {"cb": {"feedback": "full", "probe_every": 2}}, "cb_online_full_feedback_probe2"),
+    ("DRMARL (Q_CB, Algorithm 1 once, full feedback, exploring MARL)", "cb",
+     {"cb": {"feedback": "full", "action_eps_start": 1.0}}, "cb_full_feedback_explore"),
+    ("DRMARL (Q_CB refitted online, full feedback, exploring MARL)", "cb_online",
+     {"cb": {"feedback": "full", "action_eps_start": 1.0}}, "cb_online_full_feedback_explore"),
+    # does training settle at the good policy? (the good-checkpoints column)
+    ("DRMARL (exhaustive), lr 1e-4", "exhaustive", {"lr": 1e-4}, "exhaustive_lr1e-4"),
+    ("DRMARL (exhaustive), target update every 1000 steps", "exhaustive", {"target_update": 1000},
+     "exhaustive_target1000"),
+    ("DRMARL (exhaustive), lr 3e-4, target update every 500 steps", "exhaustive",
+     {"lr": 3e-4, "target_update": 500}, "exhaustive_lr3e-4_target500"),
+    # the group picked for reward + gamma V(next state) (eq. 17, the large floor's worst case), not the reward alone
+    ("DRMARL (exhaustive), worst case of reward + γV (eq. 17)", "exhaustive", {"worst_case": "return"},
+     "exhaustive_return"),
+    ("DRMARL (Q_CB, Algorithm 1 once), worst case of reward + γV (eq. 17)", "cb", {"worst_case": "return"},
+     "cb_return"),
+    ("DRMARL (Q_CB refitted online), worst case of reward + γV (eq. 17)", "cb_online", {"worst_case": "return"},
+     "cb_online_return"),
 )
 
 
-EXHAUSTIVE, EXHAUSTIVE_JOINT = "DRMARL (exhaustive)", "DRMARL (exhaustive), joint TD"
+EXHAUSTIVE = "DRMARL (exhaustive)"
 
 
 def qcb_runs(runs: RunSet, seeds: list[int]) -> dict[tuple[str, int], Path]:
@@ -145,8 +162,9 @@ def measure_qcb(paths: dict[tuple[str, int], Path], days: int, test_seed: int) -
             policy = load_policy(p, sc.config.floor)
             r = _rates(policy, sc, days, test_seed)
             # the chosen checkpoint's worst group on the validation days (DRMARL keeps the best one on them)
+            curve = validation_curve(p)[1]
             row = {"seed": seed, "mean": float(r.mean()), "worst": float(r.max()),
-                   "validation_worst": min(validation_curve(p)[1]) / 100}
+                   "validation_worst": min(curve) / 100, "validation_curve": [v / 100 for v in curve]}
             cb_dir = {"cb": p / "prereq_cb", "cb_online": p / "q_cb_online"}.get(sel)
             if cb_dir is not None:
                 cb = load_model(cb_dir, sc.config.floor, kind="cb").net
@@ -155,11 +173,35 @@ def measure_qcb(paths: dict[tuple[str, int], Path], days: int, test_seed: int) -
             rows.append(row)
         out["methods"][label] = {"selection": sel, "seeds": rows, "worst": _paired([r["worst"] for r in rows]),
                                  "mean": _paired([r["mean"] for r in rows]),
-                                 "reference": EXHAUSTIVE_JOINT if settings.get("td") == "joint" else EXHAUSTIVE}
-    for m in out["methods"].values():  # each against exhaustive selection with the same TD target, seed by seed
+                                 "reference": qcb_reference(sel, settings)}
+    out["eval_every"] = cfg.eval_every
+    count_good_checkpoints(out)
+    for m in out["methods"].values():  # each against its reference (qcb_reference), seed by seed
         ex = {r["seed"]: r["worst"] for r in out["methods"][m["reference"]]["seeds"]}
         m["worst_minus_exhaustive"] = _paired([r["worst"] - ex[r["seed"]] for r in m["seeds"] if r["seed"] in ex])
     return out
+
+
+def qcb_reference(selection: str, settings: dict) -> str:
+    """What a QCB_METHODS row is compared with, seed by seed: a Q_CB row with exhaustive selection under the same
+    settings (Algorithm 1's own aside), an exhaustive row with the default exhaustive one."""
+    if selection != "exhaustive":
+        rest = {k: v for k, v in settings.items() if k != "cb"}
+        for label, sel, other, _ in QCB_METHODS:
+            if sel == "exhaustive" and other == rest:
+                return label
+    return EXHAUSTIVE
+
+
+def count_good_checkpoints(q: dict) -> None:
+    """How often training sits at a good policy: per run, its validation checkpoints whose worst group is at most
+    1 point above the best validation worst group any run of ``q`` reaches (checkpoint selection keeps the best)."""
+    best = min(min(r["validation_curve"]) for m in q["methods"].values() for r in m["seeds"])
+    q["good_checkpoint_threshold"] = best + 0.01
+    for m in q["methods"].values():
+        for r in m["seeds"]:
+            r["good_checkpoints"] = sum(v <= best + 0.01 for v in r["validation_curve"])
+            r["checkpoints"] = len(r["validation_curve"])
 
 
 def qcb_markdown(q: dict) -> list[str]:
@@ -169,19 +211,27 @@ def qcb_markdown(q: dict) -> list[str]:
          f"the earlier default (the joint target, double DQN); {len(next(iter(q['methods'].values()))['seeds'])} "
          f"training seeds; tested on {q['days_per_group']} day(s) per group of seed {q['test_seed']}. The hit rate "
          "is the share of test-day steps on which argmin Q_CB is the true worst group, on the states of the policy "
-         "Q_CB guided (for the online refit: the Q_CB it ended with)."
+         "Q_CB guided (for the online refit: the Q_CB it ended with). A Q_CB row is compared with exhaustive "
+         "selection under the same settings, an exhaustive row with the default exhaustive one."
          + (f" The static plan made for the day's own group (an oracle: it knows the group) reaches a worst group of "
-            f"{100 * oracle['worst']:.2f} % (mean {100 * oracle['mean']:.2f} %) on these days." if oracle else ""), "",
-         "| method | validation: worst group min–max | mean | worst group | worst group min–max over seeds | "
-         "worst − exhaustive, same TD (paired) | Q_CB hit rate on its policy's states |",
-         "|---|---|---|---|---|---|---|"]
+            f"{100 * oracle['worst']:.2f} % (mean {100 * oracle['mean']:.2f} %) on these days." if oracle else "")
+         + (f" 'Good checkpoints' counts, per seed, the validation checkpoints (every {q['eval_every']} episodes) "
+            "whose worst group is at most 1 point above the best any run here reaches (so at most "
+            f"{100 * q['good_checkpoint_threshold']:.2f} %): how often training sits at a good policy. Checkpoint "
+            "selection keeps the best checkpoint, so one good one is enough." if "good_checkpoint_threshold" in q
+            else ""), "",
+         "| method | validation: worst group min–max | good checkpoints per seed | mean | worst group | "
+         "worst group min–max over seeds | worst − its exhaustive reference (paired) | "
+         "Q_CB hit rate on its policy's states |",
+         "|---|---|---|---|---|---|---|---|"]
     for label, m in q["methods"].items():
         w = [r["worst"] for r in m["seeds"]]
         v = [r["validation_worst"] for r in m["seeds"] if "validation_worst" in r]
         val = f"{100 * min(v):.2f}–{100 * max(v):.2f}" if v else ""
         hits = [r["hit_rate"] for r in m["seeds"] if "hit_rate" in r]
         hit = f"{100 * np.mean(hits):.0f} % ({', '.join(f'{100 * h:.0f}' for h in hits)})" if hits else ""
-        L.append(f"| {label} | {val} | {100 * m['mean']['mean']:.2f} | {100 * m['worst']['mean']:.2f} | "
+        good = ", ".join(f"{r['good_checkpoints']}/{r['checkpoints']}" for r in m["seeds"] if "checkpoints" in r)
+        L.append(f"| {label} | {val} | {good} | {100 * m['mean']['mean']:.2f} | {100 * m['worst']['mean']:.2f} | "
                  f"{100 * min(w):.2f}–{100 * max(w):.2f} | {_pm(m['worst_minus_exhaustive'])} | {hit} |")
     return L + ([""] + _qcb_goal(q) if oracle else [])
 
