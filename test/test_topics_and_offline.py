@@ -56,6 +56,19 @@ def record_days(bag, scenario, dates, group=0, seed=0, policy=None):
     return bag
 
 
+def test_a_bag_records_the_qos_its_topics_publishers_offer():
+    """What ``ros2 bag play`` offers when it plays our bags is what our publishers offer: the recorder (durable)
+    can record a played bag, the nodes (volatile) can hear it."""
+    from rclpy.qos import DurabilityPolicy
+
+    for t in T.RECORDED:
+        offered, recorded = T.qos(t, durable=True), bag_qos(t)
+        assert recorded["depth"] == offered.depth and recorded["reliability"] == "reliable", t
+        assert recorded["durability"] == "transient_local" and offered.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        assert T.qos(t).durability == (DurabilityPolicy.TRANSIENT_LOCAL if t in T.LATCHED
+                                       else DurabilityPolicy.VOLATILE), t
+
+
 def test_tables_round_trip_and_name_their_fields(large_scale):
     floor = large_scale.floor()
     obs = floor.reset(0, 3)

@@ -23,10 +23,11 @@ from sim_node.config import ScenarioConfig
 
 
 def bag_qos(topic: str) -> dict:
-    """A contract topic's QoS (sim_node.topics.qos) in rosbag2's metadata layout."""
+    """The QoS a contract topic's publishers offer (sim_node.topics.qos, durable) in rosbag2's metadata layout: what
+    ``ros2 bag play`` offers in turn, so the recorder can record a played bag."""
     if topic in T.LATCHED:
         return qos_profile(durability="transient_local", depth=100 if topic in T.DAY_TOPICS else 1)
-    return qos_profile(depth=T.STEP_DEPTH)
+    return qos_profile(durability="transient_local", depth=T.STEP_DEPTH)
 
 
 @dataclass
