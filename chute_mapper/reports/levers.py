@@ -233,7 +233,24 @@ def qcb_markdown(q: dict) -> list[str]:
         good = ", ".join(f"{r['good_checkpoints']}/{r['checkpoints']}" for r in m["seeds"] if "checkpoints" in r)
         L.append(f"| {label} | {val} | {good} | {100 * m['mean']['mean']:.2f} | {100 * m['worst']['mean']:.2f} | "
                  f"{100 * min(w):.2f}–{100 * max(w):.2f} | {_pm(m['worst_minus_exhaustive'])} | {hit} |")
-    return L + ([""] + _qcb_goal(q) if oracle else [])
+    return L + ([""] + _qcb_goal(q) if oracle else []) + ([""] + _settling(q) if "good_checkpoint_threshold" in q
+                                                         else [])
+
+
+def _settling(q: dict) -> list[str]:
+    """Whether any method makes training settle at a good policy, from the good-checkpoint counts."""
+    runs = [r for m in q["methods"].values() for r in m["seeds"]]
+    good, total = sum(r["good_checkpoints"] for r in runs), sum(r["checkpoints"] for r in runs)
+    most = max(runs, key=lambda r: r["good_checkpoints"] / r["checkpoints"])
+    some = sum(r["good_checkpoints"] > 0 for r in runs)
+    near = 100 * q["static_own_group"]["worst"] + 1.0
+    agree = sum((r["good_checkpoints"] > 0) == (100 * r["worst"] <= near) for r in runs)
+    return [f"How often training sits at a good policy: {good} of {total} validation checkpoints "
+            f"({100 * good / total:.0f} %) over all {len(runs)} runs, at most {most['good_checkpoints']} of "
+            f"{most['checkpoints']} in one run; {some} runs have at least one. In {agree} of the {len(runs)} runs the "
+            f"test days' worst group is within 1 point of the oracle's ({near:.2f} % or less) exactly when the run has "
+            "a good checkpoint. Where these agree, a method meets the goal above when checkpoint selection found a "
+            "good checkpoint on every seed, not because it learns a good policy and keeps it."]
 
 
 def _qcb_goal(q: dict) -> list[str]:
