@@ -18,6 +18,7 @@ from typing import Sequence
 from tqdm import tqdm
 
 from chute_mapper.learning.model_io import ModelError, resolve_model
+from chute_mapper.learning.training.config import SELECTIONS
 from chute_mapper.mapping.baselines import BASELINES, ForecastStaticPolicy, forecast_distribution, make_baseline
 from chute_mapper.mapping.evaluation import format_table
 from chute_mapper.mapping.guard import GUARDS
@@ -205,7 +206,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                                            training_observation(cfg.observation, scenario.name))
         groups = parse_groups(args.groups, scenario)
         if args.algo == "drmarl" and args.group_selection is None:
-            raise UsageError("--algo drmarl needs --group-selection cb|cb_online|random|exhaustive")
+            raise UsageError(f"--algo drmarl needs --group-selection {'|'.join(SELECTIONS)}")
         _check_out(Path(args.out), args.force)
         if not args.no_progress:
             _say_what_trains(args, cfg)
@@ -693,7 +694,7 @@ def _add_train_parser(sub) -> None:
     t = sub.add_parser("train", help="train a MARL, group-specific MARL, Q_CB or DRMARL model",
                        description="Train a MARL, group-specific MARL, Q_CB or DRMARL model into --out.")
     t.add_argument("--algo", required=True, choices=("marl", "group-marl", "cb", "drmarl"))
-    t.add_argument("--group-selection", choices=("cb", "cb_online", "random", "exhaustive"),
+    t.add_argument("--group-selection", choices=SELECTIONS,
                    help="drmarl: how each step's group is chosen")
     t.add_argument("--scenario", default=DEFAULT_SCENARIO, help=SCENARIO_HELP)
     t.add_argument("--episodes", type=int,

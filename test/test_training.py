@@ -171,6 +171,16 @@ def test_drmarl_cb_without_a_predictor_trains_the_prerequisites(tmp_path, simpli
     assert read_manifest(tmp_path / "d" / "prereq_cb").kind == "cb"
 
 
+def test_drmarl_with_group_dro_over_days_trains_from_the_command_line(tmp_path, simplified, capsys):
+    args = ["--scenario", "simplified", "--episodes", "2", "--no-progress", "--summary-days", "1"]
+    assert main(["train", "--algo", "drmarl", "--group-selection", "group_dro", "--out", str(tmp_path / "d"),
+                 *args]) == 0
+    m = read_manifest(tmp_path / "d")
+    assert m.group_selection == "group_dro" and m.training.config["group_dro_eta"] == 0.1
+    assert main(["train", "--algo", "drmarl", "--out", str(tmp_path / "x"), *args]) == 2
+    assert "--group-selection cb|cb_online|random|exhaustive|group_dro" in capsys.readouterr().err
+
+
 def test_q_cb_with_full_feedback_trains_and_records_its_setting(tmp_path, simplified):
     args = ["--scenario", "simplified", "--episodes", "2", "--no-progress", "--summary-days", "1"]
     cfg_file = tmp_path / "cfg.yaml"

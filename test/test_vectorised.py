@@ -255,3 +255,41 @@ def test_dqfd_keeps_the_imitation_loss_on_demonstrations_during_rl(simplified, m
         q = q_values(res.net, demos.arrays[0][: demos.size])
         agree[w] = float((q.argmax(-1) == demos.arrays[1][: demos.size]).mean())
     assert agree[5.0] > agree[0.0]
+
+
+def test_group_dro_over_days_raises_the_weight_of_the_groups_whose_days_go_worst():
+    from chute_mapper.learning.training.groups import GroupDROEpisodes
+
+    sel = GroupDROEpisodes(3, eta=0.5)
+    rng = np.random.default_rng(0)
+    assert np.allclose(sel.probabilities(), 1 / 3)
+    g = sel.episode_group(rng, 3)
+    sel.episode_done(g, 0.3)  # log-weight += eta * loss / (the probability it was drawn with, 1/3)
+    assert sel.log_w[g] == pytest.approx(0.5 * 0.3 * 3) and sel.drawn == []
+    losses = {0: 0.3, 1: 0.0, 2: 0.05}
+    for _ in range(200):
+        drawn = [sel.episode_group(rng, 3) for _ in range(4)]  # a lockstep round: four days drawn, then done
+        for d in drawn:
+            sel.episode_done(d, losses[d])
+    p = sel.probabilities()
+    assert p[0] > 0.9 and p[1] < p[2]
+
+
+def test_drmarl_with_group_dro_over_days_keeps_each_days_group_and_resumes(tmp_path, simplified):
+    from chute_mapper.learning.training.groups import GroupDROEpisodes
+
+    sc = simplified
+    cfg = default_train_config("simplified").with_overrides(episodes=8, n_envs=2, learning_starts=20, eval_every=4,
+                                                            checkpoint_every=4, buffer_size=500, group_dro_eta=2.0)
+    sel = GroupDROEpisodes(len(sc.groups), cfg.group_dro_eta)
+    whole = train_vdn(sc, cfg, sel, 7, eval_groups=[0, 4, 8], progress=False, run_dir=tmp_path / "whole")
+    assert whole.simulated_steps == 8 * sc.config.floor.n_steps  # one group per step: the day's own
+    assert (sel.log_w > 0).sum() == len({r["group"] for r in whole.curves})  # every drawn day moved its group
+    sel2 = stop_after(GroupDROEpisodes(len(sc.groups), cfg.group_dro_eta), 5)
+    with pytest.raises(Stop):
+        train_vdn(sc, cfg, sel2, 7, eval_groups=[0, 4, 8], progress=False, run_dir=tmp_path / "parts")
+    resumed_sel = GroupDROEpisodes(len(sc.groups), cfg.group_dro_eta)
+    resumed = train_vdn(sc, cfg, resumed_sel, 7, eval_groups=[0, 4, 8], progress=False, run_dir=tmp_path / "parts")
+    for k, v in whole.net.state_dict().items():
+        assert torch.equal(v, resumed.net.state_dict()[k])
+    np.testing.assert_array_equal(resumed_sel.log_w, sel.log_w)

@@ -123,6 +123,9 @@ QCB_METHODS: tuple[tuple[str, str, dict, str], ...] = (
      "cb_return"),
     ("DRMARL (Q_CB refitted online), worst case of reward + γV (eq. 17)", "cb_online", {"worst_case": "return"},
      "cb_online_return"),
+    # group DRO over whole days instead of a per-step adversary (groups.GroupDROEpisodes)
+    ("DRMARL (group DRO over days, eta 0.1)", "group_dro", {}, "group_dro"),
+    ("DRMARL (group DRO over days, eta 0.01)", "group_dro", {"group_dro_eta": 0.01}, "group_dro_eta0.01"),
 )
 
 

@@ -11,6 +11,8 @@ from typing import Any, Literal
 from sim_node.config import ConfigError, from_mapping, load_yaml
 
 CB_FEEDBACK = ("bandit", "full")
+# drmarl --group-selection: how each step's (or, for group_dro, each day's) group is chosen
+SELECTIONS = ("cb", "cb_online", "random", "exhaustive", "group_dro")
 
 
 @dataclass(frozen=True)
@@ -91,8 +93,12 @@ class TrainConfig:
     # the checkpoint to return; auto: mean (MARL), worst (DRMARL)
     select: Literal["auto", "final", "mean", "worst"] = "auto"
     cb: CBConfig = field(default_factory=CBConfig)
+    # --group-selection group_dro: step size of the days' group weights (groups.GroupDROEpisodes)
+    group_dro_eta: float = 0.1
 
     def __post_init__(self) -> None:
+        if self.group_dro_eta <= 0:
+            raise ConfigError(f"group_dro_eta must be > 0, got {self.group_dro_eta}")
         if self.episodes < 1:
             raise ConfigError(f"episodes must be >= 1, got {self.episodes}")
         if not 0 < self.gamma <= 1:

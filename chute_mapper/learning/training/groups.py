@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
+import torch
 
 from chute_mapper.learning.observation import Observation
 from chute_mapper.learning.qnet import BanditNet, bandit_values
@@ -58,6 +59,9 @@ class GroupSelector(abc.ABC):
         """How often the selector named the true worst group since the last call (None: it does not measure it)."""
         return None
 
+    def episode_done(self, group: int, recirculation_rate: float) -> None:
+        """The trainer tells the selector how a training day (drawn by ``episode_group``) went, in draw order."""
+
     # what a training checkpoint keeps of a selector that learns (online Q_CB); the others keep nothing
     def state_tensors(self) -> dict:
         return {}
@@ -85,6 +89,43 @@ class EpisodeGroups(GroupSelector):
 
     def step(self, floor, features, actions):
         return StepResult(floor.step(actions), floor.group, 1)
+
+
+class GroupDROEpisodes(GroupSelector):
+    """Group DRO over whole days: each training day runs under one group drawn from weights q, and after the day
+    the drawn group's log-weight grows by eta times its recirculation rate over the probability it was drawn with
+    (the exponentiated-gradient update of online group DRO, Sagawa et al. 2020, importance-weighted as in EXP3 since
+    only the drawn group is seen). Not the paper's per-step adversary (eq. 13/17): a day keeps its group, as a real
+    day does, so the policy learns the whole day of the groups it does worst on."""
+
+    name = "group_dro"
+
+    def __init__(self, n_groups: int, eta: float):
+        self.eta = eta
+        self.log_w = np.zeros(n_groups)
+        self.drawn: list[float] = []  # the probabilities of the days drawn and not yet done, in draw order
+
+    def probabilities(self) -> np.ndarray:
+        w = np.exp(self.log_w - self.log_w.max())
+        return w / w.sum()
+
+    def episode_group(self, rng, n_groups):
+        p = self.probabilities()
+        g = int(rng.choice(n_groups, p=p))
+        self.drawn.append(float(p[g]))
+        return g
+
+    def episode_done(self, group, recirculation_rate):
+        self.log_w[group] += self.eta * recirculation_rate / self.drawn.pop(0)
+
+    def step(self, floor, features, actions):
+        return StepResult(floor.step(actions), floor.group, 1)
+
+    def state_tensors(self) -> dict:
+        return {"log_w": torch.from_numpy(self.log_w.copy())}
+
+    def load_state(self, tensors: dict, meta: dict | None) -> None:
+        self.log_w = tensors["log_w"].numpy().astype(np.float64).copy()
 
 
 class RandomGroups(GroupSelector):

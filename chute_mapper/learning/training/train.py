@@ -35,11 +35,12 @@ from chute_mapper.learning.model_io import (
 )
 from chute_mapper.learning.observation import Observation, training_observation
 from chute_mapper.learning.training.cb import evaluate_cb, train_cb
-from chute_mapper.learning.training.config import TrainConfig
+from chute_mapper.learning.training.config import SELECTIONS, TrainConfig
 from chute_mapper.learning.training.groups import (
     BanditGroups,
     EpisodeGroups,
     ExhaustiveGroups,
+    GroupDROEpisodes,
     GroupSelector,
     RandomGroups,
 )
@@ -51,7 +52,6 @@ from chute_mapper.mapping.evaluation import evaluate, summarise
 from sim_node.config import ConfigError
 from sim_node.scenario import Scenario
 
-SELECTIONS = ("cb", "cb_online", "random", "exhaustive")
 TEST_SEED = 0  # evaluation summaries in manifests: test days [0, day]
 
 
@@ -282,6 +282,8 @@ def train_drmarl(job: TrainJob) -> TrainRun:
             selector = OnlineBanditGroups(cb.net, cfg, reward_scale(scenario), seed=[job.seed, 6])
     elif selection == "random":
         selector = RandomGroups(G, seed=[job.seed, 5])
+    elif selection == "group_dro":
+        selector = GroupDROEpisodes(G, cfg.group_dro_eta)
     else:
         selector = ExhaustiveGroups(cfg.worst_case, cfg.gamma, reward_scale(scenario), None)
     run = _vdn_run(job.but(groups=None), selector, f"drmarl-{selection}", {**extra, **(job.extra_manifest or {})})
