@@ -133,3 +133,16 @@ def test_a_paired_comparison_against_a_rule_uses_the_learners_seed_spread():
     assert versus([9.0, 10.0, 11.0], [9.5, 10.5, 11.5]) == "10.00% vs 10.50% (-0.50 ± 0.00 over 3 seeds, resolved)"
     assert versus([9.0, 13.0], [10.0]) == "11.00% vs 10.00% (+1.00 ± 2.00 over 2 seeds, not resolved)"
     assert versus([9.0], [10.0]) == "9.00% vs 10.00% (one seed)"
+
+
+def test_the_simplified_analysis_counts_each_seeds_good_checkpoints():
+    """Good checkpoints: within 1 point of the best any learner's checkpoint reaches; the test result follows them."""
+    curves = {"MARL": [[31.4, 3.1, 31.4], [31.4, 31.4, 31.4]], "DRMARL (random)": [[31.4, 4.0, 4.2], [31.4] * 3],
+              "DRMARL (with Q_CB)": [[31.4] * 3, [3.2, 31.4, 31.4]], "DRMARL (exhaustive)": [[3.1] * 3, [3.5] * 3]}
+    data = SimpleNamespace(validation_worsts=curves)
+    W = {"MARL": np.array([3.04, 30.9]), "DRMARL (random)": np.array([3.9, 30.9]),
+         "DRMARL (with Q_CB)": np.array([30.9, 3.1]), "DRMARL (exhaustive)": np.array([3.04, 3.4])}
+    (_, line) = render_simplified._settling(data, W, optimum=3.05)
+    assert ("per seed: MARL 1/3, 0/3; DRMARL (random) 1/3, 0/3; DRMARL (with Q_CB) 0/3, 1/3; DRMARL (exhaustive) "
+            "3/3, 3/3.") in line  # best 3.10 %: 4.0 is good, 4.2 is not
+    assert "in 8 of 8 runs the test worst group is within 1 point of the floor's best (3.05%) exactly when" in line

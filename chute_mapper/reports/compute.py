@@ -3,7 +3,7 @@ so a section's numbers can be checked (or rendered another way) without training
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -71,6 +71,8 @@ class SimplifiedResults:
     baselines: dict[str, list[GroupResult]]  # baseline -> its evaluation
     curves: dict[str, Curve]  # the first seed's validation curves, by method
     cb_curve: Curve  # the first seed's Q_CB training error by episode
+    # method -> per seed, the worst group (%) at each validation checkpoint (the learners' checkpoint selection)
+    validation_worsts: dict[str, list[list[float]]] = field(default_factory=dict)
 
 
 def _train_simplified_seed(sc: Scenario, base: TrainConfig, seed: int, d: Path, runs: RunSet) -> dict[str, Path]:
@@ -101,6 +103,7 @@ def _evaluate_simplified_seed(sc: Scenario, base: TrainConfig, plan: Plan, paths
         r.walls[m].append(wall_s(p))  # DRMARL with Q_CB: includes its MARL exploration policy and Q_CB
         if m != "MARL (group-specific)":
             r.sim_steps[m].append(int(read_manifest(p).training.simulated_steps))
+            r.validation_worsts.setdefault(m, []).append(validation_curve(p)[1])
     drcb = paths["DRMARL (with Q_CB)"]
     cb_net = load_model(drcb / "prereq_cb", sc.config.floor).net
     marl_net = load_model(paths["MARL"], sc.config.floor).net

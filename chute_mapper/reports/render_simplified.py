@@ -229,11 +229,33 @@ def _cb_and_time(data: SimplifiedResults, W: dict[str, np.ndarray]) -> list[str]
             ""]
 
 
+def _settling(data: SimplifiedResults, W: dict[str, np.ndarray], optimum: float) -> list[str]:
+    """How often each learner's training sits at a good policy: its validation checkpoints within 1 point of the
+    best any learner's checkpoint reaches; and whether a seed's test result follows from having one."""
+    curves = {m: data.validation_worsts[m] for m in LEARNERS if data.validation_worsts.get(m)}
+    if not curves:
+        return []
+    best = min(min(c) for cs in curves.values() for c in cs if c)
+    good = {m: [sum(v <= best + 1.0 for v in c) for c in cs] for m, cs in curves.items()}
+    n = {m: [len(c) for c in cs] for m, cs in curves.items()}
+    pairs = [(g > 0, W[m][k] <= optimum + 1.0) for m in curves for k, g in enumerate(good[m])]
+    agree = sum(a == b for a, b in pairs)
+    return ["",
+            "- Training does not settle on this floor: the validation checkpoints whose worst group is within 1 point "
+            f"of the best any learner reaches ({best:.2f}%), per seed: "
+            + "; ".join(f"{m} {', '.join(f'{g}/{t}' for g, t in zip(good[m], n[m]))}" for m in curves)
+            + f". A run's result is its best checkpoint; in {agree} of {len(pairs)} runs the test worst group is "
+            f"within 1 point of the floor's best ({optimum:.2f}%) exactly when the run had such a checkpoint, so a "
+            "seed that 'reaches the optimum' found a good checkpoint rather than learned a policy that stays good "
+            "(learning_ablation.md, 'Q_CB on the states that matter', tries settings and group selections against "
+            "this)."]
+
+
 def _analysis(data: SimplifiedResults, optimum: float) -> list[str]:
     """Why the claims that fail here fail: measured per seed, with the spread that decides them."""
     W = {m: np.array([100 * r.max() for r in data.per_seed[m]]) for m in LEARNERS}
-    return (_seed_table(data, W) + _seed_spread(W, len(data.plan.simplified_seeds), optimum) + _paired_table(W)
-            + _cb_and_time(data, W))
+    return (_seed_table(data, W) + _seed_spread(W, len(data.plan.simplified_seeds), optimum)
+            + _settling(data, W, optimum) + _paired_table(W) + _cb_and_time(data, W))
 
 
 def simplified_markdown(data: SimplifiedResults, out: Path) -> list[str]:
