@@ -130,7 +130,7 @@ def test_the_simplified_goal_line_names_who_meets_it():
     assert "| DRMARL (exhaustive) | 3.14–3.20 | 1/3, 1/3, 1/3 | 1.53 | 3.06 | 3.04–3.10 |" in text
     assert "| DRMARL (exhaustive), joint TD | 3.15–9.64 | 1/3, 0/3, 0/3 |" in text
     assert "(every 10 episodes) whose worst group is at most 1 point above the best any run here reaches (so at most " \
-           "4.14 %)" in text
+           "4.14 %;" in text
     assert ("How often training sits at a good policy: 4 of 18 validation checkpoints (22 %) over all 6 runs, at most "
             "1 of 3 in one run; 4 runs have at least one. In 6 of the 6 runs the test days' worst group is within 1 "
             "point of the oracle's (4.05 % or less) exactly when the run has a good checkpoint.") in text

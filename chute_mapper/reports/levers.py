@@ -126,6 +126,10 @@ QCB_METHODS: tuple[tuple[str, str, dict, str], ...] = (
     # group DRO over whole days instead of a per-step adversary (groups.GroupDROEpisodes)
     ("DRMARL (group DRO over days, eta 0.1)", "group_dro", {}, "group_dro"),
     ("DRMARL (group DRO over days, eta 0.01)", "group_dro", {"group_dro_eta": 0.01}, "group_dro_eta0.01"),
+    # checkpoint selection among ten times the candidates: validation after every episode instead of every 10th
+    ("DRMARL (exhaustive), validation every episode", "exhaustive", {"eval_every": 1}, "exhaustive_eval1"),
+    ("DRMARL (Q_CB, Algorithm 1 once), validation every episode", "cb", {"eval_every": 1}, "cb_eval1"),
+    ("DRMARL (Q_CB refitted online), validation every episode", "cb_online", {"eval_every": 1}, "cb_online_eval1"),
 )
 
 
@@ -135,7 +139,9 @@ EXHAUSTIVE = "DRMARL (exhaustive)"
 def qcb_runs(runs: RunSet, seeds: list[int]) -> dict[tuple[str, int], Path]:
     """The simplified floor's DRMARL with Q_CB fitted once, refitted online, exhaustive, and exhaustive seeing the
     previous step's induction, per seed (defaults otherwise)."""
-    sc, base = Scenario.load("simplified"), default_train_config("simplified")
+    # the rows compare settings at the cadence they were first measured at: validation every 10th episode unless a
+    # row says otherwise (the simplified default became every episode from the rows that say so)
+    sc, base = Scenario.load("simplified"), default_train_config("simplified").with_overrides(eval_every=10)
     return {(slug, s): runs("drmarl", sc, _qcb_config(base, settings), s,
                             runs.root / "qcb_simplified" / f"seed{s}" / slug, group_selection=sel,
                             command=f"(levers) simplified drmarl {slug}")
@@ -214,13 +220,15 @@ def qcb_markdown(q: dict) -> list[str]:
          f"the earlier default (the joint target, double DQN); {len(next(iter(q['methods'].values()))['seeds'])} "
          f"training seeds; tested on {q['days_per_group']} day(s) per group of seed {q['test_seed']}. The hit rate "
          "is the share of test-day steps on which argmin Q_CB is the true worst group, on the states of the policy "
-         "Q_CB guided (for the online refit: the Q_CB it ended with). A Q_CB row is compared with exhaustive "
+         "Q_CB guided (for the online refit: the Q_CB it ended with). Validation runs after every 10th episode "
+         "unless a row says otherwise. A Q_CB row is compared with exhaustive "
          "selection under the same settings, an exhaustive row with the default exhaustive one."
          + (f" The static plan made for the day's own group (an oracle: it knows the group) reaches a worst group of "
             f"{100 * oracle['worst']:.2f} % (mean {100 * oracle['mean']:.2f} %) on these days." if oracle else "")
          + (f" 'Good checkpoints' counts, per seed, the validation checkpoints (every {q['eval_every']} episodes) "
             "whose worst group is at most 1 point above the best any run here reaches (so at most "
-            f"{100 * q['good_checkpoint_threshold']:.2f} %): how often training sits at a good policy. Checkpoint "
+            f"{100 * q['good_checkpoint_threshold']:.2f} %; rows that validate after every episode have ten times "
+            "the checkpoints): how often training sits at a good policy. Checkpoint "
             "selection keeps the best checkpoint, so one good one is enough." if "good_checkpoint_threshold" in q
             else ""), "",
          "| method | validation: worst group min–max | good checkpoints per seed | mean | worst group | "

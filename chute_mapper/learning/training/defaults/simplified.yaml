@@ -19,7 +19,10 @@ double_q: true  # used by td: joint only
 embed_dim: 8
 hidden: [64, 64]
 worst_case: reward
-eval_every: 10
+# validation after every episode: training hops between a good plan and a poor one, so checkpoint selection needs
+# many candidates; chosen on the validation days of 5 seeds over every 10th episode (docs/learning_ablation.md,
+# "Q_CB on the states that matter", the rows 'validation every episode')
+eval_every: 1
 select: auto
 cb:
   episodes: 300
