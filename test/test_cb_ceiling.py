@@ -81,9 +81,11 @@ def test_full_feedback_observes_every_groups_truth_and_the_day_goes_on_as_under_
     for st in judged_steps(simplified, cfg, policy, days=1, seed=5):
         g = steps % G
         snap = st.floor.snapshot()
-        after_full, y_full = feedback_step(st.floor, st.actions, g, True, scale, cfg.gamma, value, controller)
+        _, y_full = feedback_step(st.floor, st.actions, g, True, scale, cfg.gamma, value, controller.observation)
+        after_full = st.floor.observe()
         st.floor.restore(snap)
-        after_bandit, y_bandit = feedback_step(st.floor, st.actions, g, False, scale, cfg.gamma, value, controller)
+        _, y_bandit = feedback_step(st.floor, st.actions, g, False, scale, cfg.gamma, value, controller.observation)
+        after_bandit = st.floor.observe()
         st.floor.restore(snap)
         np.testing.assert_allclose(y_full, st.truth, rtol=1e-6, atol=1e-9)
         assert y_full[g] == pytest.approx(y_bandit, rel=1e-6, abs=1e-9)

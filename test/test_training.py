@@ -160,19 +160,26 @@ def test_every_algorithm_writes_a_loadable_model(tmp_path, simplified, capsys):
     assert (tmp_path / "ev" / "evaluation.csv").exists() and (tmp_path / "ev" / "recirculation_rate.png").exists()
 
 
-def test_drmarl_cb_without_a_predictor_trains_the_prerequisites(tmp_path, simplified):
-    args = ["--scenario", "simplified", "--episodes", "2", "--no-progress", "--summary-days", "1"]
+TINY_TRAIN = ["--scenario", "simplified", "--episodes", "2", "--no-progress", "--summary-days", "1"]
+
+
+def _train_drmarl_cb(tmp_path, config: str) -> None:
+    """``train --algo drmarl --group-selection cb`` into tmp_path/d, two episodes, with ``config`` as its YAML."""
     cfg_file = tmp_path / "cfg.yaml"
-    cfg_file.write_text("cb: {episodes: 2}\n")
+    cfg_file.write_text(config)
     assert main(["train", "--algo", "drmarl", "--group-selection", "cb", "--config", str(cfg_file),
-                 "--out", str(tmp_path / "d"), *args]) == 0
+                 "--out", str(tmp_path / "d"), *TINY_TRAIN]) == 0
+
+
+def test_drmarl_cb_without_a_predictor_trains_the_prerequisites(tmp_path, simplified):
+    _train_drmarl_cb(tmp_path, "cb: {episodes: 2}\n")
     m = read_manifest(tmp_path / "d")
     assert m.training.prerequisite_wall_s > 0
     assert read_manifest(tmp_path / "d" / "prereq_cb").kind == "cb"
 
 
 def test_drmarl_with_group_dro_over_days_trains_from_the_command_line(tmp_path, simplified, capsys):
-    args = ["--scenario", "simplified", "--episodes", "2", "--no-progress", "--summary-days", "1"]
+    args = TINY_TRAIN
     assert main(["train", "--algo", "drmarl", "--group-selection", "group_dro", "--out", str(tmp_path / "d"),
                  *args]) == 0
     m = read_manifest(tmp_path / "d")
@@ -182,11 +189,7 @@ def test_drmarl_with_group_dro_over_days_trains_from_the_command_line(tmp_path, 
 
 
 def test_q_cb_with_full_feedback_trains_and_records_its_setting(tmp_path, simplified):
-    args = ["--scenario", "simplified", "--episodes", "2", "--no-progress", "--summary-days", "1"]
-    cfg_file = tmp_path / "cfg.yaml"
-    cfg_file.write_text("cb: {episodes: 2, feedback: full}\n")
-    assert main(["train", "--algo", "drmarl", "--group-selection", "cb", "--config", str(cfg_file),
-                 "--out", str(tmp_path / "d"), *args]) == 0
+    _train_drmarl_cb(tmp_path, "cb: {episodes: 2, feedback: full}\n")
     cb = read_manifest(tmp_path / "d" / "prereq_cb")
     assert cb.kind == "cb" and cb.training.config["cb"]["feedback"] == "full"
     rows = (tmp_path / "d" / "prereq_cb" / "cb_curves.csv").read_text().splitlines()

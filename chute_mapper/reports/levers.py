@@ -30,7 +30,7 @@ from chute_mapper.mapping.evaluation import evaluate
 from chute_mapper.mapping.tuning import load_tuned
 from chute_mapper.reports.claims import paired
 from chute_mapper.reports.compute import group_rates
-from chute_mapper.reports.runs import RunSet, judging_config, validation_curve
+from chute_mapper.reports.runs import RunSet, good_checkpoints, judging_config, validation_curve
 from chute_mapper.reports.sections import write_section
 from chute_mapper.sweep.engine import SweepError, add_engine_arguments
 from sim_node.scenario import Scenario
@@ -205,12 +205,11 @@ def qcb_reference(selection: str, settings: dict) -> str:
 def count_good_checkpoints(q: dict) -> None:
     """How often training sits at a good policy: per run, its validation checkpoints whose worst group is at most
     1 point above the best validation worst group any run of ``q`` reaches (checkpoint selection keeps the best)."""
-    best = min(min(r["validation_curve"]) for m in q["methods"].values() for r in m["seeds"])
+    runs = [r for m in q["methods"].values() for r in m["seeds"]]
+    best, good = good_checkpoints([r["validation_curve"] for r in runs], 0.01)
     q["good_checkpoint_threshold"] = best + 0.01
-    for m in q["methods"].values():
-        for r in m["seeds"]:
-            r["good_checkpoints"] = sum(v <= best + 0.01 for v in r["validation_curve"])
-            r["checkpoints"] = len(r["validation_curve"])
+    for r, n in zip(runs, good, strict=True):
+        r["good_checkpoints"], r["checkpoints"] = n, len(r["validation_curve"])
 
 
 def qcb_markdown(q: dict) -> list[str]:

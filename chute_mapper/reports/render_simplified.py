@@ -11,6 +11,7 @@ from chute_mapper.reports.claims import claims_table, paired, resolved, versus
 from chute_mapper.reports.compute import SIMPLIFIED_METHODS, TUNED_INDUCTION, SimplifiedResults, group_rates
 from chute_mapper.reports.paper import PAPER_TABLE1
 from chute_mapper.reports.plots import bars_by_group, lines
+from chute_mapper.reports.runs import good_checkpoints
 
 LEARNERS = ("MARL", "DRMARL (random)", "DRMARL (with Q_CB)", "DRMARL (exhaustive)")
 
@@ -235,8 +236,9 @@ def _settling(data: SimplifiedResults, W: dict[str, np.ndarray], optimum: float)
     curves = {m: data.validation_worsts[m] for m in LEARNERS if data.validation_worsts.get(m)}
     if not curves:
         return []
-    best = min(min(c) for cs in curves.values() for c in cs if c)
-    good = {m: [sum(v <= best + 1.0 for v in c) for c in cs] for m, cs in curves.items()}
+    best, counts = good_checkpoints([c for cs in curves.values() for c in cs], 1.0)
+    it = iter(counts)
+    good = {m: [next(it) for _ in cs] for m, cs in curves.items()}
     n = {m: [len(c) for c in cs] for m, cs in curves.items()}
     pairs = [(g > 0, W[m][k] <= optimum + 1.0) for m in curves for k, g in enumerate(good[m])]
     agree = sum(a == b for a, b in pairs)

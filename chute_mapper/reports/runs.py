@@ -131,6 +131,13 @@ def validation_curve(path: Path) -> tuple[list[float], list[float]]:
     return xs, ys
 
 
+def good_checkpoints(curves: list[list[float]], margin: float) -> tuple[float, list[int]]:
+    """The best validation worst group over ``curves`` (one list of checkpoints per run) and, per run, how many of
+    its checkpoints are at most ``margin`` above it: how often that run's training sat at a good policy."""
+    best = min(min(c) for c in curves if c)
+    return best, [sum(v <= best + margin for v in c) for c in curves]
+
+
 def cb_training_curve(path: Path) -> tuple[list[int], list[float]]:
     """Q_CB's abs error of the chosen group (% of a step's packages) by training episode."""
     with open(path / "cb_curves.csv") as fh:

@@ -26,7 +26,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from chute_mapper.learning.observation import training_observation
+from chute_mapper.learning.observation import Observation, training_observation
 from chute_mapper.learning.qnet import BanditNet, NetShape, SharedQNet, bandit_values
 from chute_mapper.learning.training.config import TrainConfig
 from chute_mapper.learning.training.controller import VDNController
@@ -35,7 +35,7 @@ from chute_mapper.learning.training.groups import group_targets
 from chute_mapper.learning.training.learner import state_values
 from chute_mapper.learning.training.loop import linear_schedule, net_shape, reward_scale
 from chute_mapper.learning.training.replay import ReplayBuffer
-from sim_node.floor import BatchedStep, Floor, FloorObservation
+from sim_node.floor import BatchedStep, Floor, FloorObservation, StepOutcome
 from sim_node.scenario import Scenario
 
 CB_SEED_TAG = 130363
@@ -118,7 +118,8 @@ def train_cb(
                 eps = linear_schedule(ccfg.eps_start, ccfg.eps_end, 1.0, frac)
                 pred = bandit_values(net, feats, a, dtype=np.float32)
                 g = int(rng.integers(G)) if rng.random() < eps else int(np.argmin(pred))
-                obs, y = feedback_step(floor, a, g, full, scale, cfg.gamma, value, controller)
+                _, y = feedback_step(floor, a, g, full, scale, cfg.gamma, value, controller.observation)
+                obs = floor.observe()
                 errors.append(abs(pred[g] - (y[g] if full else y)))
                 buffer.add(Context(feats, a, g, y))
                 result.env_steps += 1
@@ -141,21 +142,24 @@ def train_cb(
 
 
 def feedback_step(floor: Floor, a: np.ndarray, g: int, full: bool, scale: float, gamma: float,
-                  value: Callable | None, controller: VDNController) -> tuple[FloorObservation, float | np.ndarray]:
-    """Run one step under group ``g``; return the next observation and what Q_CB observes: the scaled team reward
-    (plus gamma V(s') for worst_case 'return'), for ``g`` only (bandit) or for every group (full, the truth
+                  value: Callable | None, observation: Observation) -> tuple[StepOutcome, float | np.ndarray]:
+    """Run one step under group ``g``; return its outcome and what Q_CB observes: the scaled team reward (plus
+    gamma V(s') for worst_case 'return'), for ``g`` only (bandit) or for every group (full, the truth
     ``judged_steps`` gives). Either way the day goes on as ``floor.step(a, group=g)``."""
     if full:
         batched = floor.step_all_groups(a)
-        y = group_targets(floor, batched, scale, gamma, value, controller.observation)
+        y = group_targets(floor, batched, scale, gamma, value, observation)
         floor.commit(batched, g)
-        return floor.observe(), y
+        o = batched.outcome
+        out = StepOutcome(*(np.asarray(x)[g] for x in (o.arrivals, o.inducted, o.sorted, o.recirculated,
+                                                       o.released, o.rewards)))
+        return out, y
     out = floor.step(a, group=g)
     y = float(out.rewards.sum()) * scale
-    obs = floor.observe()
     if value is not None and not floor.done:
-        y += gamma * float(value(controller.features(obs)[None], np.array([obs.budget]))[0])
-    return obs, y
+        nxt = floor.observe()
+        y += gamma * float(value(observation.features(nxt)[None], np.array([nxt.budget]))[0])
+    return out, y
 
 
 def fit_step(net: BanditNet, opt: torch.optim.Optimizer, batch: Context, grad_clip: float) -> float:

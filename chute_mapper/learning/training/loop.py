@@ -179,10 +179,11 @@ def _run_days(parts: dict, scenario: Scenario, cfg: TrainConfig, seed: int, ep: 
                 losses.append(learner.update(buffer.sample(cfg.batch_size), demos=demos,
                                              demo_weight=cfg.imitation_weight_rl))
     wall = time.perf_counter() - t0
-    rows = [curve_row(ep + k, result, learner.updates, wall, eps, groups[k], float(returns[k]), floors[k].metrics(),
-                      losses) for k in range(K)]
+    days = [floors[k].metrics() for k in range(K)]
+    rows = [curve_row(ep + k, result, learner.updates, wall, eps, groups[k], float(returns[k]), days[k], losses)
+            for k in range(K)]
     for k in range(K):  # group DRO over days weighs the groups by how their days went
-        selector.episode_done(groups[k], floors[k].metrics().recirculation_rate)
+        selector.episode_done(groups[k], days[k].recirculation_rate)
     hit = selector.round_hit_rate()  # online Q_CB measures it (online_cb.py); the others give None
     if hit is not None:  # Q_CB's argmin against the truth on this round's probed steps
         for row in rows:

@@ -21,9 +21,9 @@ import numpy as np
 import torch
 
 from chute_mapper.learning.qnet import BanditNet
-from chute_mapper.learning.training.cb import Context, context_buffer, fit_step
+from chute_mapper.learning.training.cb import Context, context_buffer, feedback_step, fit_step
 from chute_mapper.learning.training.config import TrainConfig
-from chute_mapper.learning.training.groups import BanditGroups, StepResult, group_targets
+from chute_mapper.learning.training.groups import BanditGroups, StepResult
 from chute_mapper.learning.training.resume import (
     buffer_tensors,
     load_buffer,
@@ -31,7 +31,6 @@ from chute_mapper.learning.training.resume import (
     optimizer_tensors,
     prefixed,
 )
-from sim_node.floor import StepOutcome
 
 
 class OnlineBanditGroups(BanditGroups):
@@ -57,25 +56,16 @@ class OnlineBanditGroups(BanditGroups):
         G = pred.shape[0]
         g = int(self.rng.integers(G)) if self.rng.random() < self.cfg.cb.eps_end else int(np.argmin(pred))
         value = self.value_fn if self.cfg.worst_case == "return" else None
-        if self.steps % self.probe_every == 0:
-            batched = floor.step_all_groups(actions)
-            truth = group_targets(floor, batched, self.reward_scale, self.cfg.gamma, value, self.observation)
+        probe = self.steps % self.probe_every == 0
+        out, y = feedback_step(floor, actions, g, probe, self.reward_scale, self.cfg.gamma, value, self.observation)
+        simulated = 1
+        if probe:  # every group's target of this (state, action): the truth
+            truth, y, simulated = y, float(y[g]), G
             hit = int(np.argmin(pred) == np.argmin(truth))
             self.hits, self.probes = self.hits + hit, self.probes + 1
             self.round_hits, self.round_probes = self.round_hits + hit, self.round_probes + 1
-            floor.commit(batched, g)
-            o = batched.outcome
-            out = StepOutcome(*(np.asarray(x)[g] for x in (o.arrivals, o.inducted, o.sorted, o.recirculated,
-                                                           o.released, o.rewards)))
-            y, simulated = float(truth[g]), len(batched.groups)
             if self.full_buffer is not None:
                 self.full_buffer.add(Context(features, actions, g, truth))
-        else:
-            out = floor.step(actions, group=g)
-            y, simulated = float(out.rewards.sum()) * self.reward_scale, 1
-            if value is not None and not floor.done:
-                nxt = floor.observe()
-                y += self.cfg.gamma * float(value(self.observation.features(nxt)[None], np.array([nxt.budget]))[0])
         self.steps += 1
         self.buffer.add(Context(features, actions, g, y))
         B = self.cfg.cb.batch_size
