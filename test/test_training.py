@@ -43,6 +43,27 @@ def test_td_target_maximises_over_feasible_joint_actions_only(td):
     assert learner.target_values(s2, np.array([0]))[0] <= unconstrained + 1e-5  # float32 targets
 
 
+@pytest.mark.parametrize("td", ["joint", "per_agent"])
+def test_chute_price_charges_each_chute_taken_in_the_td_target(td):
+    """At the day's end (no bootstrap) the target is r_i - chute_price * a_i: the loss the update reports says so."""
+    torch.manual_seed(3)
+    rng = np.random.default_rng(3)
+    shape = NetShape(3, len(FEATURE_NAMES), 3, 2, (4,))
+    s = rng.normal(size=(4, 3, len(FEATURE_NAMES))).astype(np.float32)
+    a = rng.integers(0, 3, size=(4, 3))
+    r = -rng.random((4, 3)).astype(np.float32)
+    batch = Batch(s, a, r, s, np.full(4, 2), np.ones(4, dtype=np.float32), np.zeros(4, dtype=np.int64),
+                  np.zeros((4, 3), dtype=np.int64))
+    for price in (0.0, 0.25):
+        net = SharedQNet(shape)
+        with torch.no_grad():
+            q_a = np.take_along_axis(net(torch.from_numpy(s)).numpy(), a[..., None], axis=-1)[..., 0]
+        y = r - price * a
+        want = ((q_a.sum(1) - y.sum(1)) ** 2).mean() if td == "joint" else ((q_a - y) ** 2).mean()
+        loss = VDNLearner(net, TrainConfig(td=td, chute_price=price)).update(batch)
+        assert loss == pytest.approx(float(want), rel=1e-5)
+
+
 @pytest.mark.parametrize("exploration", ["uniform_joint", "per_agent", "q_noise"])
 def test_exploration_is_always_feasible(large_scale, exploration):
     cfg = large_scale.config.floor
@@ -121,6 +142,9 @@ def test_train_config_yaml_errors_name_the_field(tmp_path):
         load_train_config(p)
     p.write_text("learning_rate: 0.1\n")
     with pytest.raises(ConfigError, match="learning_rate"):
+        load_train_config(p)
+    p.write_text("chute_price: -0.1\n")
+    with pytest.raises(ConfigError, match="chute_price must be >= 0, got -0.1"):
         load_train_config(p)
     p.write_text("cb: {episodes: 7}\n")
     assert load_train_config(p).cb.episodes == 7

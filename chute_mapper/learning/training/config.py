@@ -70,6 +70,11 @@ class TrainConfig:
     td: Literal["joint", "per_agent", "priced"] = "joint"  # see learner.py
     double_q: bool = False
     grad_clip: float = 10.0
+    # learner-side price of a chute, in scaled reward units (a step's packages): each agent's TD reward is
+    # r_i - chute_price * a_i, a constant Lagrange multiplier of the chute budget. Under per-agent credit a chute
+    # costs its taker nothing (the floor's chute_cost is 0), so a chute given to a destination that hardly needs
+    # it and one kept for a later step look alike to Q' (learner.py). The floor's metrics are not changed.
+    chute_price: float = 0.0
     worst_case: Literal["reward", "return"] = "reward"  # what DRMARL minimises over groups (eq. 13 / eq. 17)
     torch_threads: int = 1
     # learning/observation.py: paper (Section 3.1(c)), reactive_hint (plus the tuned reactive rule's proposal),
@@ -97,6 +102,8 @@ class TrainConfig:
     group_dro_eta: float = 0.1
 
     def __post_init__(self) -> None:
+        if not self.chute_price >= 0:
+            raise ConfigError(f"chute_price must be >= 0, got {self.chute_price}")
         if self.group_dro_eta <= 0:
             raise ConfigError(f"group_dro_eta must be > 0, got {self.group_dro_eta}")
         if self.episodes < 1:

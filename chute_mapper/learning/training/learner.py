@@ -7,6 +7,10 @@
 Qbar'_i(a'*_i)])^2. Both targets sum to the same joint target; the per-agent one gives each destination
 its own recirculation as credit instead of the whole floor's, which is far less noisy with many agents.
 In both, a'* is the budget-constrained joint argmax, not each agent's unconstrained max.
+``chute_price`` > 0 replaces r_i by r_i - chute_price * a_i in every target: with per-agent credit the chute budget's
+opportunity cost otherwise reaches no one (a chute given now to a destination that hardly needs it is the one a
+busy destination lacks later), and on the simplified floor the greedy plan then rests on the sign of near-zero
+Q' differences (docs/learning.md).
 """
 
 from __future__ import annotations
@@ -61,6 +65,8 @@ class VDNLearner:
         s = torch.from_numpy(batch.s)
         a = torch.from_numpy(batch.a)
         r = torch.from_numpy(batch.r)  # (B, N)
+        if self.cfg.chute_price:
+            r = r - self.cfg.chute_price * a.to(r.dtype)  # the chute budget's constant price (config.py)
         done = torch.from_numpy(batch.done)
         if self.cfg.td == "joint":
             s2 = torch.from_numpy(batch.s2)
