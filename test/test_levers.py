@@ -145,3 +145,49 @@ def test_a_q_cb_row_is_compared_with_exhaustive_selection_under_the_same_setting
     assert qcb_reference("exhaustive", {"td": "joint"}) == EXHAUSTIVE
     labels = [label for label, _, _, _ in QCB_METHODS]
     assert all(qcb_reference(sel, settings) in labels for _, sel, settings, _ in QCB_METHODS)
+
+
+def test_a_run_settles_when_its_last_checkpoints_are_all_good_and_openings_are_listed():
+    from chute_mapper.reports.levers import SETTLED_TAIL, count_good_checkpoints, qcb_markdown
+
+    def run(seed, curve, opening=None):
+        r = {"seed": seed, "mean": 0.01, "worst": curve[-1], "validation_worst": curve[-1], "validation_curve": curve}
+        return r if opening is None else {**r, "opening": opening}
+
+    good, poor = 0.031, 0.314
+    hopping = [poor] * (SETTLED_TAIL - 1) + [good] + [poor] * SETTLED_TAIL  # one good checkpoint, then poor again
+    settled = [poor] * SETTLED_TAIL + [good] * SETTLED_TAIL
+    almost = [poor] * SETTLED_TAIL + [good] * (SETTLED_TAIL - 1) + [poor]
+
+    def method(rows):
+        return {"selection": "exhaustive", "seeds": rows, "reference": "DRMARL (exhaustive)",
+                "mean": {"mean": 0.01, "se": 0.0}, "worst": {"mean": 0.1, "se": 0.0},
+                "worst_minus_exhaustive": {"mean": 0.0, "se": 0.0}}
+
+    q = {"days_per_group": 2, "test_seed": 901, "static_own_group": {"mean": 0.01, "worst": 0.0305},
+         "eval_every": 10, "opening_group": "1 (mu=-4)",
+         "methods": {"DRMARL (exhaustive)": method([run(0, hopping), run(1, almost)]),
+                     "DRMARL (exhaustive), chute price 0.1, last checkpoint": method(
+                         [run(0, settled, [[0, 1, 2], [0]]), run(1, settled, [[0, 1, 15], []])])}}
+    count_good_checkpoints(q)
+    assert [r["settled"] for m in q["methods"].values() for r in m["seeds"]] == [False, False, True, True]
+    text = "\n".join(qcb_markdown(q))
+    assert ("by method: DRMARL (exhaustive), chute price 0.1, last checkpoint: 2 of 2; every other method") in text
+    assert "| DRMARL (exhaustive), chute price 0.1, last checkpoint | 0 | 1, 2, 3 | 1 | 3.10 |" in text
+    assert "| DRMARL (exhaustive), chute price 0.1, last checkpoint | 1 | 1, 2, 16 | none | 3.10 |" in text
+    assert "test day 0 of group 1 (mu=-4)" in text
+
+
+def test_the_opening_is_what_the_policy_does_on_the_first_steps(simplified):
+    from chute_mapper.mapping.baselines import ForecastStaticPolicy
+    from chute_mapper.reports.levers import _opening
+    from sim_node.seeds import day_seed, policy_seed
+
+    policy = ForecastStaticPolicy(simplified.config.floor, simplified.groups, simplified.years(), "group")
+    opening = _opening(policy, simplified, 901, 0)
+    floor = simplified.floor()
+    obs = floor.reset(day_seed(901, 0), 0)
+    policy.reset(policy_seed(901, 0), group=0)
+    first = policy.act(obs)
+    assert opening[0] == list(np.flatnonzero(first)) and len(opening) == 2
+    assert sum(len(o) for o in opening) <= simplified.config.floor.n_chutes

@@ -34,6 +34,7 @@ from chute_mapper.reports.runs import RunSet, good_checkpoints, judging_config, 
 from chute_mapper.reports.sections import write_section
 from chute_mapper.sweep.engine import SweepError, add_engine_arguments
 from sim_node.scenario import Scenario
+from sim_node.seeds import day_seed, policy_seed
 
 COMMAND = (".venv/bin/python launch_scripts/private_netns.py -- .venv/bin/python -m chute_mapper.reports.levers "
            "--runs runs/levers --out docs")
@@ -130,6 +131,20 @@ QCB_METHODS: tuple[tuple[str, str, dict, str], ...] = (
     ("DRMARL (exhaustive), validation every episode", "exhaustive", {"eval_every": 1}, "exhaustive_eval1"),
     ("DRMARL (Q_CB, Algorithm 1 once), validation every episode", "cb", {"eval_every": 1}, "cb_eval1"),
     ("DRMARL (Q_CB refitted online), validation every episode", "cb_online", {"eval_every": 1}, "cb_online_eval1"),
+    # a constant price per chute taken in the learner's TD reward (config.chute_price): the opportunity cost of the
+    # chute budget that per-agent credit gives no one; and the last checkpoint, to see whether training settles
+    ("DRMARL (exhaustive), last checkpoint", "exhaustive", {"select": "final"}, "exhaustive_final"),
+    ("DRMARL (exhaustive), chute price 0.03", "exhaustive", {"chute_price": 0.03}, "exhaustive_price0.03"),
+    ("DRMARL (exhaustive), chute price 0.1", "exhaustive", {"chute_price": 0.1}, "exhaustive_price0.1"),
+    ("DRMARL (exhaustive), chute price 0.3", "exhaustive", {"chute_price": 0.3}, "exhaustive_price0.3"),
+    ("DRMARL (exhaustive), chute price 0.1, last checkpoint", "exhaustive", {"chute_price": 0.1, "select": "final"},
+     "exhaustive_price0.1_final"),
+    ("DRMARL (Q_CB, Algorithm 1 once), chute price 0.1", "cb", {"chute_price": 0.1}, "cb_price0.1"),
+    ("DRMARL (Q_CB refitted online), chute price 0.1", "cb_online", {"chute_price": 0.1}, "cb_online_price0.1"),
+    ("DRMARL (Q_CB, Algorithm 1 once, full feedback), chute price 0.1", "cb",
+     {"chute_price": 0.1, "cb": {"feedback": "full"}}, "cb_full_feedback_price0.1"),
+    ("DRMARL (Q_CB refitted online, full feedback), chute price 0.1", "cb_online",
+     {"chute_price": 0.1, "cb": {"feedback": "full"}}, "cb_online_full_feedback_price0.1"),
 )
 
 
@@ -163,6 +178,8 @@ def measure_qcb(paths: dict[tuple[str, int], Path], days: int, test_seed: int) -
                                   groups, days, [test_seed], sc.groups.labels))
     out: dict = {"days_per_group": days, "test_seed": test_seed, "methods": {},
                  "static_own_group": {"mean": float(oracle.mean()), "worst": float(oracle.max())}}
+    busiest = int(np.argmax(oracle))
+    out["opening_group"] = sc.groups.labels[busiest]
     for label, sel, settings, slug in QCB_METHODS:
         rows = []
         for (s_slug, seed), p in sorted(paths.items()):
@@ -170,15 +187,19 @@ def measure_qcb(paths: dict[tuple[str, int], Path], days: int, test_seed: int) -
                 continue
             policy = load_policy(p, sc.config.floor)
             r = _rates(policy, sc, days, test_seed)
-            # the chosen checkpoint's worst group on the validation days (DRMARL keeps the best one on them)
+            # the chosen checkpoint's worst group on the validation days (DRMARL keeps the best one on them;
+            # select: final, the last one)
             curve = validation_curve(p)[1]
+            chosen = curve[-1] if settings.get("select") == "final" else min(curve)
             row = {"seed": seed, "mean": float(r.mean()), "worst": float(r.max()),
-                   "validation_worst": min(curve) / 100, "validation_curve": [v / 100 for v in curve]}
+                   "validation_worst": chosen / 100, "validation_curve": [v / 100 for v in curve]}
             cb_dir = {"cb": p / "prereq_cb", "cb_online": p / "q_cb_online"}.get(sel)
             if cb_dir is not None:
                 cb = load_model(cb_dir, sc.config.floor, kind="cb").net
                 ev = evaluate_cb(sc, cfg, cb, policy.net, days=days, seed=test_seed)
                 row["hit_rate"] = ev.argmin_hit_rate
+            if settings.get("select") == "final":  # what the policy training ended with does on the hardest group
+                row["opening"] = _opening(policy, sc, test_seed, busiest)
             rows.append(row)
         out["methods"][label] = {"selection": sel, "seeds": rows, "worst": _paired([r["worst"] for r in rows]),
                                  "mean": _paired([r["mean"] for r in rows]),
@@ -210,6 +231,25 @@ def count_good_checkpoints(q: dict) -> None:
     q["good_checkpoint_threshold"] = best + 0.01
     for r, n in zip(runs, good, strict=True):
         r["good_checkpoints"], r["checkpoints"] = n, len(r["validation_curve"])
+        tail = r["validation_curve"][-SETTLED_TAIL:]
+        r["settled"] = len(tail) == SETTLED_TAIL and max(tail) <= q["good_checkpoint_threshold"]
+
+
+SETTLED_TAIL = 10  # a run has settled at a good policy when its last this many validation checkpoints are good
+
+
+def _opening(policy, sc: Scenario, seed: int, group: int, steps: int = 2) -> list[list[int]]:
+    """The destinations (0-based) given a chute at each of a test day's first ``steps`` steps, in ``group``."""
+    floor = sc.floor()
+    obs = floor.reset(day_seed(seed, 0), group)
+    policy.reset(policy_seed(seed, 0), group=group)
+    out = []
+    for step in range(steps):
+        a = policy.act(obs)
+        out.append([int(i) for i in np.repeat(np.arange(a.size), a)])
+        policy.observe_induction(step, floor.step(a).arrivals)
+        obs = floor.observe()
+    return out
 
 
 def qcb_markdown(q: dict) -> list[str]:
@@ -243,8 +283,26 @@ def qcb_markdown(q: dict) -> list[str]:
         good = ", ".join(f"{r['good_checkpoints']}/{r['checkpoints']}" for r in m["seeds"] if "checkpoints" in r)
         L.append(f"| {label} | {val} | {good} | {100 * m['mean']['mean']:.2f} | {100 * m['worst']['mean']:.2f} | "
                  f"{100 * min(w):.2f}–{100 * max(w):.2f} | {_pm(m['worst_minus_exhaustive'])} | {hit} |")
-    return L + ([""] + _qcb_goal(q) if oracle else []) + ([""] + _settling(q) if "good_checkpoint_threshold" in q
-                                                         else [])
+    return (L + ([""] + _qcb_goal(q) if oracle else []) + ([""] + _settling(q) if "good_checkpoint_threshold" in q
+                                                          else []) + _openings(q))
+
+
+def _openings(q: dict) -> list[str]:
+    """The last-checkpoint rows' opening chutes per seed: what the poor and the good plan differ in."""
+    rows = [(label, r) for label, m in q["methods"].items() for r in m["seeds"] if "opening" in r]
+    if not rows:
+        return []
+
+    def dests(d: list[int]) -> str:
+        return ", ".join(str(i + 1) for i in d) or "none"
+
+    L = ["", f"Where the plans part: the chutes the last checkpoint gives on test day 0 of group {q['opening_group']} "
+         "(where the oracle's recirculation is highest), by destination (1-based; a destination listed twice gets two "
+         "chutes).", "", "| method | seed | step 0 | step 1 | worst group (test) |", "|---|---|---|---|---|"]
+    for label, r in rows:
+        L.append(f"| {label} | {r['seed']} | {dests(r['opening'][0])} | {dests(r['opening'][1])} | "
+                 f"{100 * r['worst']:.2f} |")
+    return L
 
 
 def _settling(q: dict) -> list[str]:
@@ -255,12 +313,15 @@ def _settling(q: dict) -> list[str]:
     some = sum(r["good_checkpoints"] > 0 for r in runs)
     near = 100 * q["static_own_group"]["worst"] + 1.0
     agree = sum((r["good_checkpoints"] > 0) == (100 * r["worst"] <= near) for r in runs)
+    settled = {label: sum(r["settled"] for r in m["seeds"]) for label, m in q["methods"].items()}
+    where = "; ".join(f"{label}: {n} of {len(q['methods'][label]['seeds'])}" for label, n in settled.items() if n)
     return [f"How often training sits at a good policy: {good} of {total} validation checkpoints "
             f"({100 * good / total:.0f} %) over all {len(runs)} runs, at most {most['good_checkpoints']} of "
             f"{most['checkpoints']} in one run; {some} runs have at least one. In {agree} of the {len(runs)} runs the "
             f"test days' worst group is within 1 point of the oracle's ({near:.2f} % or less) exactly when the run has "
-            "a good checkpoint. Where these agree, a method meets the goal above when checkpoint selection found a "
-            "good checkpoint on every seed, not because it learns a good policy and keeps it."]
+            f"a good checkpoint. Runs that settle (their last {SETTLED_TAIL} validation checkpoints all good), by "
+            f"method: {where or 'none'}; every other method meets the goal above only where checkpoint selection "
+            "found a good checkpoint on every seed."]
 
 
 def _qcb_goal(q: dict) -> list[str]:
