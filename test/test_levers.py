@@ -191,3 +191,17 @@ def test_the_opening_is_what_the_policy_does_on_the_first_steps(simplified):
     first = policy.act(obs)
     assert opening[0] == list(np.flatnonzero(first)) and len(opening) == 2
     assert sum(len(o) for o in opening) <= simplified.config.floor.n_chutes
+
+
+def test_the_simplified_rows_keep_the_settings_they_were_measured_at(tmp_path):
+    """The rows pin validation every 10th episode and no chute price, whatever the simplified defaults became."""
+    from chute_mapper.reports.levers import QCB_BASE, QCB_METHODS, qcb_runs
+    from chute_mapper.reports.runs import RunSet
+
+    runs = RunSet(tmp_path)
+    qcb_runs(runs, [0])
+    by_name = {spec.name.split("/")[-1]: spec.cfg for spec in runs.specs}
+    assert len(by_name) == len(QCB_METHODS)
+    for _, _, settings, slug in QCB_METHODS:
+        for key, pinned in QCB_BASE.items():
+            assert getattr(by_name[slug], key) == settings.get(key, pinned), (slug, key)

@@ -149,14 +149,16 @@ QCB_METHODS: tuple[tuple[str, str, dict, str], ...] = (
 
 
 EXHAUSTIVE = "DRMARL (exhaustive)"
+QCB_BASE = {"eval_every": 10, "chute_price": 0.0}  # the QCB_METHODS rows' settings over the simplified defaults
 
 
 def qcb_runs(runs: RunSet, seeds: list[int]) -> dict[tuple[str, int], Path]:
     """The simplified floor's DRMARL with Q_CB fitted once, refitted online, exhaustive, and exhaustive seeing the
     previous step's induction, per seed (defaults otherwise)."""
-    # the rows compare settings at the cadence they were first measured at: validation every 10th episode unless a
-    # row says otherwise (the simplified default became every episode from the rows that say so)
-    sc, base = Scenario.load("simplified"), default_train_config("simplified").with_overrides(eval_every=10)
+    # the rows compare settings where they were first measured: validation every 10th episode and no chute price
+    # unless a row says otherwise (the simplified defaults took both from the rows that say so)
+    sc = Scenario.load("simplified")
+    base = default_train_config("simplified").with_overrides(**QCB_BASE)
     return {(slug, s): runs("drmarl", sc, _qcb_config(base, settings), s,
                             runs.root / "qcb_simplified" / f"seed{s}" / slug, group_selection=sel,
                             command=f"(levers) simplified drmarl {slug}")
@@ -204,7 +206,7 @@ def measure_qcb(paths: dict[tuple[str, int], Path], days: int, test_seed: int) -
         out["methods"][label] = {"selection": sel, "seeds": rows, "worst": _paired([r["worst"] for r in rows]),
                                  "mean": _paired([r["mean"] for r in rows]),
                                  "reference": qcb_reference(sel, settings)}
-    out["eval_every"] = cfg.eval_every
+    out["eval_every"] = QCB_BASE["eval_every"]  # the rows' cadence unless they say otherwise (not the default's)
     count_good_checkpoints(out)
     for m in out["methods"].values():  # each against its reference (qcb_reference), seed by seed
         ex = {r["seed"]: r["worst"] for r in out["methods"][m["reference"]]["seeds"]}
@@ -255,12 +257,12 @@ def _opening(policy, sc: Scenario, seed: int, group: int, steps: int = 2) -> lis
 def qcb_markdown(q: dict) -> list[str]:
     oracle = q.get("static_own_group")
     L = ["", "### Q_CB on the states that matter (simplified floor)", "",
-         "DRMARL with the simplified floor's default settings (the per-agent TD target) and, marked 'joint TD', with "
+         "DRMARL with the simplified floor's default settings (the per-agent TD target), but no chute price and "
+         "validation after every 10th episode unless a row says otherwise, and, marked 'joint TD', with "
          f"the earlier default (the joint target, double DQN); {len(next(iter(q['methods'].values()))['seeds'])} "
          f"training seeds; tested on {q['days_per_group']} day(s) per group of seed {q['test_seed']}. The hit rate "
          "is the share of test-day steps on which argmin Q_CB is the true worst group, on the states of the policy "
-         "Q_CB guided (for the online refit: the Q_CB it ended with). Validation runs after every 10th episode "
-         "unless a row says otherwise. A Q_CB row is compared with exhaustive "
+         "Q_CB guided (for the online refit: the Q_CB it ended with). A Q_CB row is compared with exhaustive "
          "selection under the same settings, an exhaustive row with the default exhaustive one."
          + (f" The static plan made for the day's own group (an oracle: it knows the group) reaches a worst group of "
             f"{100 * oracle['worst']:.2f} % (mean {100 * oracle['mean']:.2f} %) on these days." if oracle else "")

@@ -16,6 +16,11 @@ exploration: uniform_joint
 # to per_agent on the validation days of 5 seeds (docs/learning_ablation.md, "Q_CB on the states that matter")
 td: per_agent
 double_q: true  # used by td: joint only
+# a learner-side price per chute taken (r_i - 0.1 a_i in the TD target; the floor's metrics are untouched): without it
+# the greedy plan rests on near-zero Q' differences of quiet destinations and training does not settle. 0.1 has the
+# most good validation checkpoints of 0.03, 0.1 and 0.3 over 5 seeds (docs/learning_ablation.md, "Q_CB on the states
+# that matter", the 'chute price' rows)
+chute_price: 0.1
 embed_dim: 8
 hidden: [64, 64]
 worst_case: reward
