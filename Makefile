@@ -72,7 +72,7 @@ ablation: $(STAMP)
 # the shipping rule on validation days only: simplified over the report's DRMARL runs, large_scale over the levers'
 models: $(STAMP)
 	$(PY) -m chute_mapper.reports.ship_models --scenario simplified --choose runs/report/simplified/seed_*/drmarl_cb \
-		runs/report/simplified/seed_*/drmarl_exhaustive runs/report/simplified/seed_*/drmarl_random \
+		runs/report/simplified/seed_*/drmarl_cb_online runs/report/simplified/seed_*/drmarl_exhaustive runs/report/simplified/seed_*/drmarl_random \
 		--reproduce "$(PY) launch_scripts/private_netns.py -- $(PY) -m chute_mapper.reports.results --runs runs/report --out docs"
 	$(PY) -m chute_mapper.reports.ship_models --scenario large_scale --choose runs/levers/lockstep/seed* runs/levers/reactive_hint/seed* \
 		runs/levers/warm_start/seed* runs/levers/DQfD_during_RL/seed* runs/levers/induction/seed* \

@@ -148,7 +148,8 @@ def test_a_q_cb_row_is_compared_with_exhaustive_selection_under_the_same_setting
 
 
 def test_a_run_settles_when_its_last_checkpoints_are_all_good_and_openings_are_listed():
-    from chute_mapper.reports.levers import SETTLED_TAIL, count_good_checkpoints, qcb_markdown
+    from chute_mapper.reports.levers import count_good_checkpoints, qcb_markdown
+    from chute_mapper.reports.runs import SETTLED_TAIL
 
     def run(seed, curve, opening=None):
         r = {"seed": seed, "mean": 0.01, "worst": curve[-1], "validation_worst": curve[-1], "validation_curve": curve}

@@ -63,7 +63,8 @@ def test_quick_report_has_every_section_figure_and_verdict(tmp_path):
     figures = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
     assert len(figures) == 7 and all((out / f).stat().st_size > 1000 for f in figures)
     verdicts = re.findall(r"^\| [^|]+ \| (yes|\*\*no\*\*) \|", text, flags=re.M)
-    assert len(verdicts) == 18  # with one claim per floor against each tuned rule (reactive, induction)
+    # with one claim per floor against each tuned rule (reactive, induction) and the simplified online refit's
+    assert len(verdicts) == 19
     assert all(f"| {claim} |" in text for claim in INDUCTION_CLAIMS)
     # simplified: Table 1 and per group; large: Table 2, absolute numbers and outside the set
     assert _assert_tuned_induction_wherever_tuned_reactive(text) == 5
@@ -100,7 +101,8 @@ def _verdict(lines: list[str], claim: str) -> str:
 def test_the_tuned_induction_claims_need_both_the_mean_and_the_worst_group():
     # simplified: DRMARL beats the induction rule on the mean only, the tuned reactive rule on both
     s = {m: {"mean": 5.0, "worst": 9.0} for m in ("MARL", "DRMARL (random)", "DRMARL (exhaustive)",
-                                                  "MARL (group-specific)", "reactive", "static (mixture forecast)")}
+                                                  "DRMARL (Q_CB refitted online)", "MARL (group-specific)",
+                                                  "reactive", "static (mixture forecast)")}
     s |= {"DRMARL (with Q_CB)": {"mean": 4.0, "worst": 8.0, "mean_seeds": [3.5, 4.5], "worst_seeds": [7.5, 8.5]},
           "reactive (tuned)": {"mean": 6.0, "worst": 9.0}, "induction (tuned)": {"mean": 5.0, "worst": 7.5}}
     lines = render_simplified._claims(s, {"DRMARL (with Q_CB)": [1.0], "DRMARL (exhaustive)": [2.0]})
@@ -145,4 +147,18 @@ def test_the_simplified_analysis_counts_each_seeds_good_checkpoints():
     (_, line) = render_simplified._settling(data, W, optimum=3.05)
     assert ("per seed: MARL 1/3, 0/3; DRMARL (random) 1/3, 0/3; DRMARL (with Q_CB) 0/3, 1/3; DRMARL (exhaustive) "
             "3/3, 3/3.") in line  # best 3.10 %: 4.0 is good, 4.2 is not
-    assert "in 8 of 8 runs the test worst group is within 1 point of the floor's best (3.05%) exactly when" in line
+    assert "In 8 of 8 runs the test worst group is within 1 point of the floor's best (3.05%) exactly when" in line
+    # three checkpoints are fewer than the last ten that make a run settled
+    assert "Runs that settle there (their last 10 checkpoints all good): MARL 0 of 2, " in line
+    assert "every seed settles" not in line
+
+
+def test_the_simplified_analysis_says_which_learners_settle():
+    """A learner whose every seed ends on ten good checkpoints settles; one seed that leaves them does not."""
+    good, poor = [3.1] * 10, [31.4] * 10
+    curves = {"MARL": [poor + good, poor + good], "DRMARL (exhaustive)": [poor + good, good + poor]}
+    W = {"MARL": np.array([3.04, 3.04]), "DRMARL (exhaustive)": np.array([3.04, 3.04])}
+    (_, line) = render_simplified._settling(SimpleNamespace(validation_worsts=curves), W, optimum=3.05)
+    assert "(their last 10 checkpoints all good): MARL 2 of 2, DRMARL (exhaustive) 1 of 2." in line
+    assert "MARL: every seed settles, so the result does not rest on checkpoint selection." in line
+    assert "DRMARL (exhaustive): a seed that reaches the optimum may have found a good checkpoint" in line

@@ -29,7 +29,9 @@ from sim_node.induction import GroupSet
 from sim_node.scenario import Scenario
 
 Curve = tuple[list[float], list[float]]
-SIMPLIFIED_METHODS = ("MARL", "DRMARL (random)", "DRMARL (with Q_CB)", "DRMARL (exhaustive)", "MARL (group-specific)")
+ONLINE = "DRMARL (Q_CB refitted online)"  # beyond the paper: Q_CB keeps learning on the policy's own states
+SIMPLIFIED_METHODS = ("MARL", "DRMARL (random)", "DRMARL (with Q_CB)", ONLINE, "DRMARL (exhaustive)",
+                      "MARL (group-specific)")
 LARGE_TRAINING_ROWS = ("MARL (Year 4)", "MARL (all groups)", "DRMARL (random)", "DRMARL (with Q_CB)",
                        "DRMARL (exhaustive)", "MARL (group-specific), all its groups")
 TUNED_INDUCTION = "induction (tuned)"
@@ -67,6 +69,7 @@ class SimplifiedResults:
     sim_steps: dict[str, list[int]]  # method -> simulated steps per seed (none for group-specific MARL)
     cb_evals: list[CBEvaluation]  # per seed: Q_CB on the MARL policy's trajectories
     cb_evals_own: list[CBEvaluation]  # per seed: Q_CB on DRMARL (with Q_CB)'s own
+    cb_evals_online: list[CBEvaluation]  # per seed: the online-refitted Q_CB on the states of the policy it guided
     split: list[tuple[float, float]]  # per seed: DRMARL (with Q_CB)'s own wall time and its prerequisites'
     baselines: dict[str, list[GroupResult]]  # baseline -> its evaluation
     curves: dict[str, Curve]  # the first seed's validation curves, by method
@@ -85,6 +88,8 @@ def _train_simplified_seed(sc: Scenario, base: TrainConfig, seed: int, d: Path, 
         "DRMARL (random)": runs("drmarl", sc, base, seed, d / "drmarl_random",
                                           group_selection="random"),
         "DRMARL (with Q_CB)": drcb,
+        # trains its own prerequisites, the same seeded MARL and Q_CB as drmarl_cb's (no order between sweep jobs)
+        ONLINE: runs("drmarl", sc, base, seed, d / "drmarl_cb_online", group_selection="cb_online"),
         "DRMARL (exhaustive)": runs("drmarl", sc, base, seed, d / "drmarl_exhaustive",
                                               group_selection="exhaustive"),
         "MARL (group-specific)": runs("group-marl", sc, base, seed, d / "group_specific"),
@@ -110,6 +115,10 @@ def _evaluate_simplified_seed(sc: Scenario, base: TrainConfig, plan: Plan, paths
     r.cb_evals.append(evaluate_cb(sc, base, cb_net, marl_net, plan.cb_eval_days, seed=0))
     own_net = load_model(drcb, sc.config.floor).net
     r.cb_evals_own.append(evaluate_cb(sc, base, cb_net, own_net, plan.cb_eval_days, seed=0, value_net=marl_net))
+    online = paths[ONLINE]
+    r.cb_evals_online.append(evaluate_cb(sc, base, load_model(online / "q_cb_online", sc.config.floor).net,
+                                         load_model(online, sc.config.floor).net, plan.cb_eval_days, seed=0,
+                                         value_net=marl_net))
     r.split.append(own_and_prerequisite_s(drcb))
 
 
@@ -147,8 +156,8 @@ def compute_simplified(plan: Plan, runs: RunSet) -> SimplifiedResults:
         return {m: [] for m in SIMPLIFIED_METHODS}
 
     r = SimplifiedResults(plan, list(sc.groups.labels), per_seed=by_method(), metrics=by_method(), walls=by_method(),
-                          sim_steps=by_method(), cb_evals=[], cb_evals_own=[], split=[], baselines={}, curves={},
-                          cb_curve=([], []))
+                          sim_steps=by_method(), cb_evals=[], cb_evals_own=[], cb_evals_online=[], split=[],
+                          baselines={}, curves={}, cb_curve=([], []))
     root = runs.root / "simplified"
     for paths in simplified_paths(plan, runs).values():
         _evaluate_simplified_seed(sc, base, plan, paths, r)
@@ -156,7 +165,8 @@ def compute_simplified(plan: Plan, runs: RunSet) -> SimplifiedResults:
     first = root / f"seed_{plan.simplified_seeds[0]}"
     r.curves = {m: validation_curve(p) for m, p in (
         ("MARL", first / "drmarl_cb" / "prereq_cb" / "marl"), ("DRMARL (random)", first / "drmarl_random"),
-        ("DRMARL (with Q_CB)", first / "drmarl_cb"), ("DRMARL (exhaustive)", first / "drmarl_exhaustive"))}
+        ("DRMARL (with Q_CB)", first / "drmarl_cb"), (ONLINE, first / "drmarl_cb_online"),
+        ("DRMARL (exhaustive)", first / "drmarl_exhaustive"))}
     r.cb_curve = cb_training_curve(first / "drmarl_cb" / "prereq_cb")
     return r
 

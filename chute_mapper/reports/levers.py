@@ -30,7 +30,14 @@ from chute_mapper.mapping.evaluation import evaluate
 from chute_mapper.mapping.tuning import load_tuned
 from chute_mapper.reports.claims import paired
 from chute_mapper.reports.compute import group_rates
-from chute_mapper.reports.runs import RunSet, good_checkpoints, judging_config, validation_curve
+from chute_mapper.reports.runs import (
+    SETTLED_TAIL,
+    RunSet,
+    good_checkpoints,
+    judging_config,
+    settled,
+    validation_curve,
+)
 from chute_mapper.reports.sections import write_section
 from chute_mapper.sweep.engine import SweepError, add_engine_arguments
 from sim_node.scenario import Scenario
@@ -149,7 +156,8 @@ QCB_METHODS: tuple[tuple[str, str, dict, str], ...] = (
 
 
 EXHAUSTIVE = "DRMARL (exhaustive)"
-QCB_BASE = {"eval_every": 10, "chute_price": 0.0}  # the QCB_METHODS rows' settings over the simplified defaults
+# the QCB_METHODS rows' settings over the simplified defaults (what the defaults were when the rows were measured)
+QCB_BASE = {"eval_every": 10, "chute_price": 0.0, "break_ties": False}
 
 
 def qcb_runs(runs: RunSet, seeds: list[int]) -> dict[tuple[str, int], Path]:
@@ -233,11 +241,7 @@ def count_good_checkpoints(q: dict) -> None:
     q["good_checkpoint_threshold"] = best + 0.01
     for r, n in zip(runs, good, strict=True):
         r["good_checkpoints"], r["checkpoints"] = n, len(r["validation_curve"])
-        tail = r["validation_curve"][-SETTLED_TAIL:]
-        r["settled"] = len(tail) == SETTLED_TAIL and max(tail) <= q["good_checkpoint_threshold"]
-
-
-SETTLED_TAIL = 10  # a run has settled at a good policy when its last this many validation checkpoints are good
+        r["settled"] = settled(r["validation_curve"], q["good_checkpoint_threshold"])
 
 
 def _opening(policy, sc: Scenario, seed: int, group: int, steps: int = 2) -> list[list[int]]:

@@ -7,6 +7,7 @@ PAPER_TABLE1 = {
     "MARL": ("2.16% ± 2.35%", "11740.98", "259.02"),
     "DRMARL (random)": ("1.56% ± 1.45%", "11812.77", "187.23"),
     "DRMARL (with Q_CB)": ("0.56% ± 0.18%", "11932.21", "67.79"),
+    "DRMARL (Q_CB refitted online)": ("", "", ""),  # not in the paper (docs/learning.md)
     "DRMARL (exhaustive)": ("0.55% ± 0.13%", "11933.68", "66.32"),
     "MARL (group-specific)": ("0.53% ± 0.14%", "11936.60", "63.40"),
 }

@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 
 from chute_mapper.reports.claims import claims_table, paired, resolved, versus
-from chute_mapper.reports.compute import SIMPLIFIED_METHODS, TUNED_INDUCTION, SimplifiedResults, group_rates
+from chute_mapper.reports.compute import ONLINE, SIMPLIFIED_METHODS, TUNED_INDUCTION, SimplifiedResults, group_rates
 from chute_mapper.reports.paper import PAPER_TABLE1
 from chute_mapper.reports.plots import bars_by_group, lines
-from chute_mapper.reports.runs import good_checkpoints
+from chute_mapper.reports.runs import SETTLED_TAIL, good_checkpoints, settled
 
-LEARNERS = ("MARL", "DRMARL (random)", "DRMARL (with Q_CB)", "DRMARL (exhaustive)")
+LEARNERS = ("MARL", "DRMARL (random)", "DRMARL (with Q_CB)", ONLINE, "DRMARL (exhaustive)")
 
 
 def summarise_simplified(data: SimplifiedResults) -> dict[str, dict]:
@@ -140,6 +140,8 @@ def _claims(s: dict[str, dict], walls: dict[str, list[float]]) -> list[str]:
         ("DRMARL with Q_CB is close to exhaustive DRMARL on the worst group (within 1 point)",
          abs(w(cb) - w("DRMARL (exhaustive)")) < 1.0, vs(cb, "DRMARL (exhaustive)")),
         ("... at a fraction of exhaustive DRMARL's training time", dr < exh, f"{dr:.1f} s vs {exh:.1f} s"),
+        ("DRMARL with Q_CB refitted online (not in the paper) is within 1 point of exhaustive DRMARL on the worst "
+         "group", abs(w(ONLINE) - w("DRMARL (exhaustive)")) < 1.0, vs(ONLINE, "DRMARL (exhaustive)")),
         ("random group selection is worse on the worst group than Q_CB", w("DRMARL (random)") > w(cb),
          vs("DRMARL (random)", cb)),
         ("group-specific MARL is the lower bound (mean rate below every other learner)",
@@ -165,12 +167,13 @@ def _seed_table(data: SimplifiedResults, W: dict[str, np.ndarray]) -> list[str]:
          "on) and on the trained DRMARL (with Q_CB) policy's own, with the regret of its pick against a random pick's "
          "in parentheses (% of a step's packages; near-ties make a miss cheap, so the regret is the fairer measure):",
          "",
-         "| seed | " + " | ".join(LEARNERS) + " | Q_CB finds the worst group: MARL's states | DRMARL's states |",
-         "|---|" + "---|" * (len(LEARNERS) + 2)]
+         "| seed | " + " | ".join(LEARNERS) + " | Q_CB finds the worst group: MARL's states | DRMARL's states "
+         "| refitted online, on its policy's states |",
+         "|---|" + "---|" * (len(LEARNERS) + 3)]
     for k, sd in enumerate(data.plan.simplified_seeds):
         cells = " | ".join(f"{W[m][k]:.2f} ({arg[m][k]})" for m in LEARNERS)
         cb = "".join(f" | {100 * e.argmin_hit_rate:.0f}% ({e.regret_pct:.2f} vs {e.random_regret_pct:.2f})"
-                     for e in (data.cb_evals[k], data.cb_evals_own[k]))
+                     for e in (data.cb_evals[k], data.cb_evals_own[k], data.cb_evals_online[k]))
         L.append(f"| {sd} | " + cells + cb + " |")
     return L
 
@@ -198,7 +201,8 @@ def _paired_table(W: dict[str, np.ndarray]) -> list[str]:
     L = ["", "| comparison (worst group, paired by seed) | mean difference | standard error | verdict |",
          "|---|---|---|---|"]
     for a, b in (("DRMARL (with Q_CB)", "MARL"), ("DRMARL (with Q_CB)", "DRMARL (exhaustive)"),
-                 ("DRMARL (random)", "DRMARL (with Q_CB)"), ("DRMARL (exhaustive)", "MARL")):
+                 (ONLINE, "DRMARL (exhaustive)"), ("DRMARL (random)", "DRMARL (with Q_CB)"),
+                 ("DRMARL (exhaustive)", "MARL")):
         mu, se = paired(W[a], W[b])
         L.append(f"| {a} minus {b} | {mu:+.2f} points | {f'{se:.2f}' if np.isfinite(se) else '-'} | "
                  f"{resolved(mu, se)} |")
@@ -210,6 +214,7 @@ def _cb_and_time(data: SimplifiedResults, W: dict[str, np.ndarray]) -> list[str]
     own, pre = np.mean([x[0] for x in data.split]), np.mean([x[1] for x in data.split])
     hit = np.mean([e.argmin_hit_rate for e in data.cb_evals])
     hit_own = np.mean([e.argmin_hit_rate for e in data.cb_evals_own])
+    hit_online = [100 * e.argmin_hit_rate for e in data.cb_evals_online]
     mu, se = paired(W["DRMARL (with Q_CB)"], W["DRMARL (exhaustive)"])
     gap = (f"the {mu:+.2f}-point gap to exhaustive DRMARL (the same update with the true worst group) is "
            f"{resolved(mu, se).split(' (')[0]}"
@@ -220,7 +225,9 @@ def _cb_and_time(data: SimplifiedResults, W: dict[str, np.ndarray]) -> list[str]
             f"- Q_CB names the true worst group at {100 * hit:.0f}% of steps on the MARL policy's trajectories and at "
             f"{100 * hit_own:.0f}% on the DRMARL policy's own (a random pick: {random_pick:.0f}%). "
             + ("It is trained only on the first kind, and the policy it guides leads the floor to states where it is "
-               "less reliable; " if hit_own < hit - 0.05 else "") + gap,
+               "less reliable; " if hit_own < hit - 0.05 else "") + gap
+            + f". Refitted online on the policy's own trajectories (`cb_online`), Q_CB names it at "
+            f"{np.mean(hit_online):.0f}% of that policy's steps ({', '.join(f'{h:.0f}' for h in hit_online)} by seed).",
             f"- Training time: DRMARL with Q_CB costs {own:.1f} s for its own DRMARL phase plus {pre:.1f} s for its "
             "prerequisites (the MARL exploration policy and Q_CB); exhaustive DRMARL costs "
             f"{np.mean(data.walls['DRMARL (exhaustive)']):.1f} s. "
@@ -242,15 +249,23 @@ def _settling(data: SimplifiedResults, W: dict[str, np.ndarray], optimum: float)
     n = {m: [len(c) for c in cs] for m, cs in curves.items()}
     pairs = [(g > 0, W[m][k] <= optimum + 1.0) for m in curves for k, g in enumerate(good[m])]
     agree = sum(a == b for a, b in pairs)
+    stays = {m: sum(settled(c, best + 1.0) for c in cs) for m, cs in curves.items()}
+    always = [m for m in curves if stays[m] == len(curves[m])]
+    rest = [m for m in curves if m not in always]
     return ["",
-            "- Training does not settle on this floor: the validation checkpoints whose worst group is within 1 point "
-            f"of the best any learner reaches ({best:.2f}%), per seed: "
+            "- How often training sits at a good policy: the validation checkpoints whose worst group is within 1 "
+            f"point of the best any learner reaches ({best:.2f}%), per seed: "
             + "; ".join(f"{m} {', '.join(f'{g}/{t}' for g, t in zip(good[m], n[m]))}" for m in curves)
-            + f". A run's result is its best checkpoint; in {agree} of {len(pairs)} runs the test worst group is "
-            f"within 1 point of the floor's best ({optimum:.2f}%) exactly when the run had such a checkpoint, so a "
-            "seed that 'reaches the optimum' found a good checkpoint rather than learned a policy that stays good "
-            "(learning_ablation.md, 'Q_CB on the states that matter', tries settings and group selections against "
-            "this)."]
+            + f". Runs that settle there (their last {SETTLED_TAIL} checkpoints all good): "
+            + ", ".join(f"{m} {stays[m]} of {len(curves[m])}" for m in curves)
+            + f". In {agree} of {len(pairs)} runs the test worst group is within 1 point of the floor's best "
+            f"({optimum:.2f}%) exactly when the run had such a checkpoint. "
+            + (f"{', '.join(always)}: every seed settles, so the result does not rest on checkpoint selection. "
+               if always else "")
+            + (f"{', '.join(rest)}: a seed that reaches the optimum may have found a good checkpoint rather than "
+               "learned a policy that stays good. " if rest else "")
+            + "What makes training settle is measured in learning_ablation.md ('Q_CB on the states that matter': the "
+            "chute price in the TD reward, docs/learning.md)."]
 
 
 def _analysis(data: SimplifiedResults, optimum: float) -> list[str]:

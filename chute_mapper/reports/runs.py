@@ -138,6 +138,15 @@ def good_checkpoints(curves: list[list[float]], margin: float) -> tuple[float, l
     return best, [sum(v <= best + margin for v in c) for c in curves]
 
 
+SETTLED_TAIL = 10  # a run has settled at a good policy when its last this many validation checkpoints are good
+
+
+def settled(curve: list[float], threshold: float, tail: int = SETTLED_TAIL) -> bool:
+    """Whether a run's last ``tail`` validation checkpoints are all at most ``threshold``: training stays at a good
+    policy, so its result does not rest on checkpoint selection."""
+    return len(curve) >= tail and max(curve[-tail:]) <= threshold
+
+
 def cb_training_curve(path: Path) -> tuple[list[int], list[float]]:
     """Q_CB's abs error of the chosen group (% of a step's packages) by training episode."""
     with open(path / "cb_curves.csv") as fh:
