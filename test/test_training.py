@@ -89,6 +89,21 @@ def test_training_is_seeded_and_logs_curves(tmp_path, simplified):
     assert a.env_steps == 3 * simplified.config.floor.n_steps and a.updates > 0
 
 
+def test_checkpoint_ties_are_broken_by_the_other_statistic_when_asked():
+    from chute_mapper.learning.training.loop import selection_score
+
+    checkpoints = [{"worst": 0.0312, "mean": 0.0111}, {"worst": 0.0400, "mean": 0.0050},
+                   {"worst": 0.0312, "mean": 0.0097}, {"worst": 0.0312, "mean": 0.0097}]
+
+    def chosen(select, break_ties):  # min keeps the first of equals, as the training loop does
+        scores = [selection_score(c, select, break_ties) for c in checkpoints]
+        return scores.index(min(scores))
+
+    assert chosen("worst", False) == 0 and chosen("worst", True) == 2
+    assert chosen("mean", False) == 1 and chosen("mean", True) == 1
+    assert TrainConfig().break_ties is False and default_train_config("simplified").break_ties is True
+
+
 def test_checkpoint_selection_keeps_the_best_validation_score(simplified):
     cfg = _tiny_cfg(simplified, episodes=4, eval_every=1, select="worst")
     res = train_vdn(simplified, cfg, EpisodeGroups(list(range(9))), seed=0, eval_groups=list(range(9)), progress=False)

@@ -97,6 +97,9 @@ class TrainConfig:
     checkpoint_every: int = 25  # episodes between saved training states a stopped run resumes from (0: never)
     # the checkpoint to return; auto: mean (MARL), worst (DRMARL)
     select: Literal["auto", "final", "mean", "worst"] = "auto"
+    # among checkpoints equal on that score (the same greedy plan on the same validation days gives the same figures),
+    # keep the one better on the other (mean for worst, worst for mean) instead of the first
+    break_ties: bool = False
     cb: CBConfig = field(default_factory=CBConfig)
     # --group-selection group_dro: step size of the days' group weights (groups.GroupDROEpisodes)
     group_dro_eta: float = 0.1

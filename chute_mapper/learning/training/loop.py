@@ -269,6 +269,13 @@ def curve_row(ep: int, result: TrainResult, updates: int, wall_s: float, eps: fl
     }
 
 
+def selection_score(summary: dict, select: str, break_ties: bool) -> tuple[float, float]:
+    """What checkpoint selection minimises (the first checkpoint wins among equals): the validation worst group
+    (select: worst) or mean, then, with ``break_ties``, the other of the two."""
+    first, other = (summary["worst"], summary["mean"]) if select == "worst" else (summary["mean"], summary["worst"])
+    return first, other if break_ties else 0.0
+
+
 class Checkpoints:
     """Checkpoint selection on validation days: runs the greedy policy every ``cfg.eval_every`` episodes (and
     after the last) and keeps the state with the best score under ``cfg.select``."""
@@ -281,7 +288,7 @@ class Checkpoints:
         self.floor = floor
         self.eval_groups = eval_groups
         self.every = cfg.eval_every if eval_groups else 0
-        self.best_score, self.best_state, self.best_episode = np.inf, None, None
+        self.best_score, self.best_state, self.best_episode = (np.inf, np.inf), None, None
         self.warm_row: dict = {}  # the validation of the warm start's imitation (episode 0), when there is one
 
     def due(self, ep: int) -> bool:
@@ -296,7 +303,7 @@ class Checkpoints:
         s = summarise(res)
         row["eval_mean_recirculation_rate"] = round(s["mean"], 6)
         row["eval_worst_recirculation_rate"] = round(s["worst"], 6)
-        score = s["worst"] if self.cfg.select == "worst" else s["mean"]
+        score = selection_score(s, self.cfg.select, self.cfg.break_ties)
         if self.cfg.select in ("mean", "worst") and score < self.best_score:
             self.best_score, self.best_state, self.best_episode = score, copy.deepcopy(net.state_dict()), ep + 1
         net.train()

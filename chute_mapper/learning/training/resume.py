@@ -163,7 +163,9 @@ def load_checkpoint(run_dir: Path, identity: dict, parts: dict[str, Any]) -> Run
         kept = meta.get(key, {"size": 0, "pos": 0})  # checkpoints written before demonstrations were kept: none
         load_buffer(parts[key], prefixed(t, f"{key}."), int(kept["size"]), int(kept["pos"]))
     b = meta["best"]
-    best.best_score, best.best_episode, best.warm_row = float(b["score"]), b["episode"], b.get("warm_row", {})
+    # (score, tie-break); checkpoints written before ties could be broken hold the score alone
+    score = tuple(float(x) for x in b["score"]) if isinstance(b["score"], list) else (float(b["score"]), 0.0)
+    best.best_score, best.best_episode, best.warm_row = score, b["episode"], b.get("warm_row", {})
     best.best_state = prefixed(t, "best.") if b["kept"] else None
     for k, g in _generators(parts).items():
         if k in meta["generators"]:  # "demos" is absent from checkpoints written before it existed

@@ -29,6 +29,9 @@ worst_case: reward
 # "Q_CB on the states that matter", the rows 'validation every episode')
 eval_every: 1
 select: auto
+# many checkpoints are the same greedy plan (equal validation figures): keep the one with the better other statistic
+# (for DRMARL the lower mean among equal worst groups) instead of the first
+break_ties: true
 cb:
   episodes: 300
   lr: 0.001
