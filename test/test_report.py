@@ -162,3 +162,13 @@ def test_the_simplified_analysis_says_which_learners_settle():
     assert "(their last 10 checkpoints all good): MARL 2 of 2, DRMARL (exhaustive) 1 of 2." in line
     assert "MARL: every seed settles, so the result does not rest on checkpoint selection." in line
     assert "DRMARL (exhaustive): a seed that reaches the optimum may have found a good checkpoint" in line
+
+
+def test_the_group_specific_learner_says_what_the_chute_price_does_to_it_on_validation_days():
+    from chute_mapper.reports.compute import GS_PRICED
+
+    data = SimpleNamespace(group_specific_validation={"MARL (group-specific)": [0.96, 0.94], GS_PRICED: [1.39, 1.24]})
+    (_, line) = render_simplified._group_specific_price(data)
+    assert "0.95% without it and 1.31% with it (per seed: 0.96 vs 1.39, 0.94 vs 1.24), lower without." in line
+    data.group_specific_validation[GS_PRICED] = [0.90, 0.90]
+    assert "not lower without" in render_simplified._group_specific_price(data)[1]

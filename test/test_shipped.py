@@ -16,7 +16,7 @@ def test_the_default_models_are_drmarl_fit_their_floor_and_say_how_they_were_cho
     sc = request.getfixturevalue(name)
     m = load_model(resolve_model("default", name), sc.config.floor)
     mf = m.manifest
-    assert mf.kind == "vdn" and mf.algo == "drmarl" and mf.group_selection in ("cb", "exhaustive")
+    assert mf.kind == "vdn" and mf.algo == "drmarl" and mf.group_selection in ("cb", "cb_online", "exhaustive")
     assert mf.scenario_digest == sc.config.digest()
     shipped = mf.extra["shipped"]
     if "selection" in shipped:  # chosen by the shipping rule among candidates on validation days

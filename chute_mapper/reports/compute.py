@@ -20,6 +20,7 @@ from chute_mapper.reports.plan import Plan
 from chute_mapper.reports.runs import (
     RunSet,
     cb_training_curve,
+    member_validation_means,
     own_and_prerequisite_s,
     simulated_steps,
     validation_curve,
@@ -35,6 +36,9 @@ SIMPLIFIED_METHODS = ("MARL", "DRMARL (random)", "DRMARL (with Q_CB)", ONLINE, "
 LARGE_TRAINING_ROWS = ("MARL (Year 4)", "MARL (all groups)", "DRMARL (random)", "DRMARL (with Q_CB)",
                        "DRMARL (exhaustive)", "MARL (group-specific), all its groups")
 TUNED_INDUCTION = "induction (tuned)"
+# group-specific MARL is trained without the chute price (its validation mean is better so, measured by the report
+# against this variant with the simplified default's price)
+GS_PRICED = "MARL (group-specific), with the chute price"
 
 
 def tuned_induction(sc: Scenario) -> Policy:
@@ -76,6 +80,9 @@ class SimplifiedResults:
     cb_curve: Curve  # the first seed's Q_CB training error by episode
     # method -> per seed, the worst group (%) at each validation checkpoint (the learners' checkpoint selection)
     validation_worsts: dict[str, list[list[float]]] = field(default_factory=dict)
+    # group-specific MARL with and without the chute price: per seed, the mean over groups of the chosen checkpoints'
+    # validation mean (%)
+    group_specific_validation: dict[str, list[float]] = field(default_factory=dict)
 
 
 def _train_simplified_seed(sc: Scenario, base: TrainConfig, seed: int, d: Path, runs: RunSet) -> dict[str, Path]:
@@ -92,7 +99,9 @@ def _train_simplified_seed(sc: Scenario, base: TrainConfig, seed: int, d: Path, 
         ONLINE: runs("drmarl", sc, base, seed, d / "drmarl_cb_online", group_selection="cb_online"),
         "DRMARL (exhaustive)": runs("drmarl", sc, base, seed, d / "drmarl_exhaustive",
                                               group_selection="exhaustive"),
-        "MARL (group-specific)": runs("group-marl", sc, base, seed, d / "group_specific"),
+        "MARL (group-specific)": runs("group-marl", sc, base.with_overrides(chute_price=0.0), seed,
+                                      d / "group_specific"),
+        GS_PRICED: runs("group-marl", sc, base, seed, d / "group_specific_priced"),
     }
 
 
@@ -100,7 +109,10 @@ def _evaluate_simplified_seed(sc: Scenario, base: TrainConfig, plan: Plan, paths
                               r: SimplifiedResults) -> None:
     """Test one seed's policies on every group and judge its Q_CB, appending to ``r``."""
     floor, G = sc.floor(), len(sc.groups)
-    for m, p in paths.items():
+    for m in ("MARL (group-specific)", GS_PRICED):
+        r.group_specific_validation.setdefault(m, []).append(float(np.mean(member_validation_means(paths[m]))))
+    for m in SIMPLIFIED_METHODS:
+        p = paths[m]
         pol = load_policy(p, sc.config.floor)
         res = evaluate(floor, pol, list(range(G)), plan.test_days_simplified, [0], sc.groups.labels)
         r.per_seed[m].append(group_rates(res))

@@ -261,8 +261,9 @@ def _opening(policy, sc: Scenario, seed: int, group: int, steps: int = 2) -> lis
 def qcb_markdown(q: dict) -> list[str]:
     oracle = q.get("static_own_group")
     L = ["", "### Q_CB on the states that matter (simplified floor)", "",
-         "DRMARL with the simplified floor's default settings (the per-agent TD target), but no chute price and "
-         "validation after every 10th episode unless a row says otherwise, and, marked 'joint TD', with "
+         "DRMARL with the simplified floor's default settings (the per-agent TD target), but no chute price, "
+         "validation after every 10th episode and the first of equal checkpoints kept unless a row says otherwise, "
+         "and, marked 'joint TD', with "
          f"the earlier default (the joint target, double DQN); {len(next(iter(q['methods'].values()))['seeds'])} "
          f"training seeds; tested on {q['days_per_group']} day(s) per group of seed {q['test_seed']}. The hit rate "
          "is the share of test-day steps on which argmin Q_CB is the true worst group, on the states of the policy "

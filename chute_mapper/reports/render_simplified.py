@@ -8,7 +8,14 @@ from pathlib import Path
 import numpy as np
 
 from chute_mapper.reports.claims import claims_table, paired, resolved, versus
-from chute_mapper.reports.compute import ONLINE, SIMPLIFIED_METHODS, TUNED_INDUCTION, SimplifiedResults, group_rates
+from chute_mapper.reports.compute import (
+    GS_PRICED,
+    ONLINE,
+    SIMPLIFIED_METHODS,
+    TUNED_INDUCTION,
+    SimplifiedResults,
+    group_rates,
+)
 from chute_mapper.reports.paper import PAPER_TABLE1
 from chute_mapper.reports.plots import bars_by_group, lines
 from chute_mapper.reports.runs import SETTLED_TAIL, good_checkpoints, settled
@@ -268,11 +275,26 @@ def _settling(data: SimplifiedResults, W: dict[str, np.ndarray], optimum: float)
             "chute price in the TD reward, docs/learning.md)."]
 
 
+def _group_specific_price(data: SimplifiedResults) -> list[str]:
+    """Why group-specific MARL is trained without the chute price: its validation mean with and without it."""
+    v = data.group_specific_validation
+    if not v:
+        return []
+    off, on = v["MARL (group-specific)"], v[GS_PRICED]
+    better = "lower" if np.mean(off) < np.mean(on) else "not lower"
+    return ["",
+            "- Group-specific MARL (the lower bound) is trained without the chute price that every other learner "
+            "here trains with (docs/learning.md): on validation days the mean over the 9 groups of its chosen "
+            "checkpoints is "
+            f"{np.mean(off):.2f}% without it and {np.mean(on):.2f}% with it (per seed: "
+            + ", ".join(f"{a:.2f} vs {b:.2f}" for a, b in zip(off, on)) + f"), {better} without."]
+
+
 def _analysis(data: SimplifiedResults, optimum: float) -> list[str]:
     """Why the claims that fail here fail: measured per seed, with the spread that decides them."""
     W = {m: np.array([100 * r.max() for r in data.per_seed[m]]) for m in LEARNERS}
     return (_seed_table(data, W) + _seed_spread(W, len(data.plan.simplified_seeds), optimum)
-            + _settling(data, W, optimum) + _paired_table(W) + _cb_and_time(data, W))
+            + _settling(data, W, optimum) + _group_specific_price(data) + _paired_table(W) + _cb_and_time(data, W))
 
 
 def simplified_markdown(data: SimplifiedResults, out: Path) -> list[str]:

@@ -138,6 +138,17 @@ def good_checkpoints(curves: list[list[float]], margin: float) -> tuple[float, l
     return best, [sum(v <= best + margin for v in c) for c in curves]
 
 
+def member_validation_means(run: Path) -> list[float]:
+    """A group-specific run's members: each one's best validation mean recirculation (%), the checkpoint MARL keeps."""
+    out = []
+    for member in sorted(Path(run).glob("group_*")):
+        with open(member / "curves.csv") as fh:
+            means = [float(r["eval_mean_recirculation_rate"]) for r in csv.DictReader(fh)
+                     if r["eval_mean_recirculation_rate"]]
+        out.append(100 * min(means))
+    return out
+
+
 SETTLED_TAIL = 10  # a run has settled at a good policy when its last this many validation checkpoints are good
 
 
