@@ -23,11 +23,12 @@ def test_evaluate_with_a_guard_reports_its_switches(capsys):
     assert main(["evaluate", *SIMPLE, "--groups", "5", "--guard", "reactive", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     (name, pol), = out["policies"].items()
-    assert name == "default (drmarl-cb) + guard (reactive)"
+    shipped = read_manifest(resolve_model("default", "simplified")).name  # e.g. drmarl-cb_online
+    assert name == f"default ({shipped}) + guard (reactive)"
     assert pol["guard"] == {"days": 1, "switched_days": 0, "guard_from_steps": [], "monitor_errors": 0}
     assert main(["evaluate", *SIMPLE, "--groups", "5", "--guard", "reactive"]) == 0
     text = capsys.readouterr().out
-    assert "default (drmarl-cb) + guard (reactive)" in text and "took over on 0 of 1 test days" in text
+    assert f"default ({shipped}) + guard (reactive)" in text and "took over on 0 of 1 test days" in text
 
 
 def test_evaluate_out_of_set_with_the_tuned_guard(capsys):
