@@ -24,9 +24,10 @@ chute_price: 0.1
 embed_dim: 8
 hidden: [64, 64]
 worst_case: reward
-# validation after every episode: training hops between a good plan and a poor one, so checkpoint selection needs
-# many candidates; chosen on the validation days of 5 seeds over every 10th episode (docs/learning_ablation.md,
-# "Q_CB on the states that matter", the rows 'validation every episode')
+# validation after every episode: chosen before the chute price, when training hopped between a good plan and a poor
+# one and checkpoint selection needed many candidates, on the validation days of 5 seeds over every 10th episode
+# (docs/learning_ablation.md, "Q_CB on the states that matter", the rows 'validation every episode'); it still
+# decides for the learners that do not settle (DRMARL with Q_CB fitted once, random group selection)
 eval_every: 1
 select: auto
 # many checkpoints are the same greedy plan (equal validation figures): keep the one with the better other statistic
