@@ -169,6 +169,10 @@ class StepOutcome:
     released: np.ndarray  # bool: the destination's chutes were released at the end of the step
     rewards: np.ndarray  # per agent: -recirc_i - chute_cost * a_i
 
+    def take(self, index: int) -> "StepOutcome":
+        """Copy ``index``'s outcome of a batched step, as a single step returns it."""
+        return StepOutcome(*(np.asarray(getattr(self, f.name))[index] for f in fields(self)))
+
 
 def agent_rewards(recirculated, actions, chute_cost: float) -> np.ndarray:
     """Step 6: each destination's reward, -recirc_i - chute_cost * a_i (float64, unscaled).
@@ -521,7 +525,7 @@ class Floor:
         new, out = advance(self.dyn, use, a, x)
         new.groups = st.groups.copy()
         self.state = new
-        return _squeeze(out)
+        return out.take(0)
 
     def step_all_groups(self, actions, groups: Sequence[int] | None = None) -> BatchedStep:
         """What this (state, action) gives one step later under each group; the floor is not changed."""
@@ -543,8 +547,9 @@ class Floor:
         new, out = advance(self.dyn, replace(st, groups=g), np.broadcast_to(a, x.shape), x)
         return BatchedStep(groups=g, state=new, outcome=out)
 
-    def commit(self, batched: BatchedStep, index: int) -> None:
-        """Continue the day from copy ``index`` of a batched step (eq. 17: reward and next state together).
+    def commit(self, batched: BatchedStep, index: int) -> StepOutcome:
+        """Continue the day from copy ``index`` of a batched step (eq. 17: reward and next state together) and
+        return that copy's outcome, as ``step`` would have.
 
         The committed copy keeps the group it was advanced under for this step; the day's own group is
         unchanged for the following steps.
@@ -555,6 +560,7 @@ class Floor:
         new = batched.state.take(index)
         new.groups = st.groups.copy()
         self.state = new
+        return batched.outcome.take(index)
 
     def snapshot(self) -> FloorSnapshot:
         return FloorSnapshot(self._require().copy(), self.noise, self.seed, self.recorded)
@@ -593,5 +599,3 @@ def b1(x: np.ndarray, shape: tuple) -> np.ndarray:
     return x if x.shape == shape else np.broadcast_to(x, shape)
 
 
-def _squeeze(out: StepOutcome) -> StepOutcome:
-    return StepOutcome(*(np.asarray(getattr(out, f.name))[0] for f in fields(out)))

@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -158,12 +160,14 @@ def test_commit_continues_from_the_chosen_copy(large_scale):
     snap = floor.snapshot()
     batched = floor.step_all_groups(a)
     worst = int(np.argmin(batched.outcome.rewards.sum(axis=1)))
-    floor.commit(batched, worst)
+    got = floor.commit(batched, worst)
     committed = floor.state.copy()
     floor.restore(snap)
-    floor.step(a, group=worst)
+    want = floor.step(a, group=worst)
     for field in committed.ARRAYS:
         np.testing.assert_array_equal(getattr(committed, field), getattr(floor.state, field))
+    for field in dataclasses.fields(want):  # commit returns the copy's outcome as step does
+        np.testing.assert_array_equal(getattr(got, field.name), getattr(want, field.name), err_msg=field.name)
     assert floor.group == 5
 
 

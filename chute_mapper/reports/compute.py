@@ -111,9 +111,10 @@ def _evaluate_simplified_seed(sc: Scenario, base: TrainConfig, plan: Plan, paths
     floor, G = sc.floor(), len(sc.groups)
     for m in ("MARL (group-specific)", GS_PRICED):
         r.group_specific_validation.setdefault(m, []).append(float(np.mean(member_validation_means(paths[m]))))
+    policies = {}
     for m in SIMPLIFIED_METHODS:
         p = paths[m]
-        pol = load_policy(p, sc.config.floor)
+        pol = policies[m] = load_policy(p, sc.config.floor)
         res = evaluate(floor, pol, list(range(G)), plan.test_days_simplified, [0], sc.groups.labels)
         r.per_seed[m].append(group_rates(res))
         r.metrics[m].append({k: np.mean([x.mean(k) for x in res]) for k in ("throughput", "recirculation_amount")})
@@ -123,13 +124,11 @@ def _evaluate_simplified_seed(sc: Scenario, base: TrainConfig, plan: Plan, paths
             r.validation_worsts.setdefault(m, []).append(validation_curve(p)[1])
     drcb = paths["DRMARL (with Q_CB)"]
     cb_net = load_model(drcb / "prereq_cb", sc.config.floor).net
-    marl_net = load_model(paths["MARL"], sc.config.floor).net
+    marl_net, own_net = policies["MARL"].net, policies["DRMARL (with Q_CB)"].net
     r.cb_evals.append(evaluate_cb(sc, base, cb_net, marl_net, plan.cb_eval_days, seed=0))
-    own_net = load_model(drcb, sc.config.floor).net
     r.cb_evals_own.append(evaluate_cb(sc, base, cb_net, own_net, plan.cb_eval_days, seed=0, value_net=marl_net))
-    online = paths[ONLINE]
-    r.cb_evals_online.append(evaluate_cb(sc, base, load_model(online / "q_cb_online", sc.config.floor).net,
-                                         load_model(online, sc.config.floor).net, plan.cb_eval_days, seed=0,
+    online_cb = load_model(paths[ONLINE] / "q_cb_online", sc.config.floor).net
+    r.cb_evals_online.append(evaluate_cb(sc, base, online_cb, policies[ONLINE].net, plan.cb_eval_days, seed=0,
                                          value_net=marl_net))
     r.split.append(own_and_prerequisite_s(drcb))
 

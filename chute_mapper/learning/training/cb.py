@@ -149,11 +149,7 @@ def feedback_step(floor: Floor, a: np.ndarray, g: int, full: bool, scale: float,
     if full:
         batched = floor.step_all_groups(a)
         y = group_targets(floor, batched, scale, gamma, value, observation)
-        floor.commit(batched, g)
-        o = batched.outcome
-        out = StepOutcome(*(np.asarray(x)[g] for x in (o.arrivals, o.inducted, o.sorted, o.recirculated,
-                                                       o.released, o.rewards)))
-        return out, y
+        return floor.commit(batched, g), y
     out = floor.step(a, group=g)
     y = float(out.rewards.sum()) * scale
     if value is not None and not floor.done:

@@ -181,7 +181,4 @@ class ExhaustiveGroups(GroupSelector):
     def step(self, floor, features, actions):
         batched, score = self.scores(floor, actions)
         g = int(np.argmin(score))
-        floor.commit(batched, g)
-        out = batched.outcome
-        fields = (out.arrivals, out.inducted, out.sorted, out.recirculated, out.released, out.rewards)
-        return StepResult(StepOutcome(*(np.asarray(x)[g] for x in fields)), g, len(batched.groups))
+        return StepResult(floor.commit(batched, g), g, len(batched.groups))
