@@ -50,6 +50,9 @@ LOCKSTEP = {"n_envs": 16, "train_every": 16, "batch_size": 256, "eval_days": 2, 
 HINT = {"observation": "reactive_hint"}
 WARM = {"warm_start_days": 42, "warm_start_updates": 1500, "imitation_margin": 0.005, "imitation_weight": 10.0,
         "eps_start": 0.3}
+# the "+ induction rule" lever's settings, which the shipped large-floor model was trained with
+RULE = {**LOCKSTEP, **WARM, "observation": "induction_hint", "demonstrator": "tuned_induction",
+        "warm_start_updates": 3000, "lr": 0.001, "imitation_weight_rl": 10.0, "eps_start": 0.1, "eps_end": 0.02}
 # (name, what it changes, settings over the large floor's defaults); each row adds to the one before
 LEVERS: tuple[tuple[str, str, dict], ...] = (
     ("lockstep", "16 days in lockstep, one update of 256 per 16 steps, 2 validation days per group", LOCKSTEP),
@@ -65,16 +68,20 @@ LEVERS: tuple[tuple[str, str, dict], ...] = (
       "imitation_weight_rl": 10.0, "eps_start": 0.1, "eps_end": 0.02}),
     ("+ induction rule", "imitate the tuned induction rule instead (mapping/induction_rule.py), its proposal in the "
      "observation in place of reactive's",
-     {**LOCKSTEP, **WARM, "observation": "induction_hint", "demonstrator": "tuned_induction",
-      "warm_start_updates": 3000, "lr": 0.001, "imitation_weight_rl": 10.0, "eps_start": 0.1, "eps_end": 0.02}),
+     RULE),
     ("+ lighter imitation", "the imitation loss during RL at weight 1 instead of 10, so RL can move further from "
      "the rule",
      {**LOCKSTEP, **WARM, "observation": "induction_hint", "demonstrator": "tuned_induction",
       "warm_start_updates": 3000, "lr": 0.001, "imitation_weight_rl": 1.0, "eps_start": 0.1, "eps_end": 0.02}),
     ("Q_CB online", "+ induction rule's settings, each step's group picked by Q_CB refitted online (Algorithm 1 "
      "first: MARL with the same settings, then Q_CB) instead of exhaustively",
-     {**LOCKSTEP, **WARM, "observation": "induction_hint", "demonstrator": "tuned_induction",
-      "warm_start_updates": 3000, "lr": 0.001, "imitation_weight_rl": 10.0, "eps_start": 0.1, "eps_end": 0.02}),
+     RULE),
+    # the simplified floor's chute price (config.chute_price, 0.1 there) at the large floor's scale, where 120
+    # destinations share 187 chutes and a destination's last chute is worth far less than on the simplified floor
+    ("chute price 0.005", "+ induction rule's settings, each agent's TD reward less 0.005 per chute it takes",
+     {**RULE, "chute_price": 0.005}),
+    ("chute price 0.02", "+ induction rule's settings, each agent's TD reward less 0.02 per chute it takes",
+     {**RULE, "chute_price": 0.02}),
 )
 GROUP_SELECTION = {"Q_CB online": "cb_online"}  # every other lever picks the worst group exhaustively (eq. 17)
 
