@@ -24,6 +24,7 @@
 
   <!-- Python libraries with a rosdep key -->
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-scipy</exec_depend>

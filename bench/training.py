@@ -94,22 +94,32 @@ def throughput(episodes: int) -> None:
 
 
 def update_cost(sc: Scenario, cfg, repeats: int = 5) -> None:
-    """Where a gradient update's time goes: the whole update against the exact DP of its TD target, per batch size
-    (the buffer holds one lockstep round of days, collected without updates)."""
+    """Where a gradient update's time goes: the whole update against the exact DP of its TD target and the
+    network's passes (the target's forward, the online network's forward and backward), per batch size (the
+    buffer holds one lockstep round of days, collected without updates)."""
     from chute_mapper.learning.training import loop
     from chute_mapper.mapping.allocation import allocate_batch
 
     parts = loop._parts(sc, cfg, EpisodeGroups(list(range(len(sc.groups)))), 0, None)
     loop._run_days(parts, sc, cfg, 0, 0, cfg.n_envs, loop.TrainResult(parts["net"], parts["shape"]), 0.0)
     learner, buffer = parts["learner"], parts["buffer"]
+
+    def passes(batch) -> None:
+        with torch.no_grad():
+            learner.target(torch.from_numpy(batch.s2))
+        learner.net.zero_grad()
+        learner.net(torch.from_numpy(batch.s)).sum().backward()
+
     for b in (64, 256):
         batch = buffer.sample(b)
         q_next = learner.target(torch.from_numpy(batch.s2)).detach().numpy()
         _, t_update = timed(lambda batch=batch: [learner.update(batch) for _ in range(repeats)])
         _, t_dp = timed(lambda q=q_next, batch=batch: [allocate_batch(q, batch.budget2, dtype=np.float32,
                                                                       marginal=True) for _ in range(repeats)])
-        print(f"  an update of {b}: {1e3 * t_update / repeats:.1f} ms, of which the TD target's exact DP "
-              f"{1e3 * t_dp / repeats:.1f} ms ({1e3 * t_update / repeats / b:.3f} ms per sampled transition)")
+        _, t_net = timed(lambda batch=batch: [passes(batch) for _ in range(repeats)])
+        print(f"  an update of {b}: {1e3 * t_update / repeats:.1f} ms ({1e3 * t_update / repeats / b:.3f} ms per "
+              f"sampled transition); the TD target's exact DP {1e3 * t_dp / repeats:.1f} ms, the network's passes "
+              f"{1e3 * t_net / repeats:.1f} ms")
 
 
 def main() -> None:

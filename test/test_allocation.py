@@ -138,17 +138,32 @@ def test_every_assignment_respects_the_chute_budget(q, budget):
                 assert q[i, alt] - q[i, a[i]] <= 1e-9 * max(1.0, abs(base))
 
 
-def test_a_batch_split_by_budget_width_gives_every_instance_its_own_answer():
-    from chute_mapper.mapping.allocation import _width_groups
-
+def test_a_batch_of_wide_and_narrow_budgets_gives_every_instance_its_own_answer():
     rng = np.random.default_rng(11)
     q = rng.normal(size=(60, 30, 11))
+    q[::7] = np.round(q[::7], 1)  # ties, which go to fewer chutes alone or in a batch
     budgets = np.where(np.arange(60) % 15 == 0, 150, rng.integers(0, 4, 60))  # a few wide, many narrow
-    greedy = np.argmax(q, axis=2)
-    groups = _width_groups(np.minimum(budgets + 1, greedy.sum(axis=1)), greedy)
-    assert len(groups) > 1 and sorted(np.concatenate(groups).tolist()) == list(range(60))
     actions, values, price = allocate_batch(q, budgets, marginal=True)
+    alone = [allocate_batch(q[b : b + 1], budgets[b : b + 1], marginal=True) for b in range(60)]
+    np.testing.assert_array_equal(actions, np.concatenate([a[0] for a in alone]))
+    np.testing.assert_array_equal(values, np.concatenate([a[1] for a in alone]))
+    np.testing.assert_array_equal(price, np.concatenate([a[2] for a in alone]))
     for b in range(60):
         v = objective(q[b], allocate(q[b], int(budgets[b])))
         assert values[b] == pytest.approx(v, abs=1e-9) and objective(q[b], actions[b]) == pytest.approx(v, abs=1e-9)
         assert price[b] == pytest.approx(objective(q[b], allocate(q[b], int(budgets[b]) + 1)) - v, abs=1e-9)
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    q=arrays(np.float64, st.tuples(st.integers(1, 6), st.integers(1, 10), st.integers(1, 6)),
+             elements=st.floats(-1e3, 1e3)),
+    data=st.data(),
+)
+def test_every_batched_assignment_respects_its_budget_and_is_optimal(q, data):
+    budgets = np.array(data.draw(st.lists(st.integers(0, 40), min_size=q.shape[0], max_size=q.shape[0])))
+    actions, values = allocate_batch(q, budgets)
+    for b in range(q.shape[0]):
+        assert actions[b].sum() <= budgets[b] and actions[b].min() >= 0 and actions[b].max() < q.shape[2]
+        assert objective(q[b], actions[b]) == pytest.approx(values[b], abs=1e-6)
+        assert values[b] == pytest.approx(objective(q[b], allocate(q[b], int(budgets[b]))), abs=1e-6)

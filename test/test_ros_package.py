@@ -237,9 +237,10 @@ def test_the_launch_file_keeps_dds_on_loopback_with_the_installed_profile():
 # ------------------------------------------------------------------------------------------ package.xml
 RUNTIME = ("chute_mapper", "sim_node", "launch_scripts", "launch")  # what runs: the packages, launchers, launch file
 IMPORT_KEYS = {  # an import's rosdep key, where it differs from the import's name (ROS packages: the same)
-    "numpy": "python3-numpy", "yaml": "python3-yaml", "torch": "python3-torch", "scipy": "python3-scipy",
-    "matplotlib": "python3-matplotlib", "tqdm": "python3-tqdm", "rosbags": "python3-rosbags-pip",
-    "gymnasium": "python3-gymnasium-pip", "hypothesis": "python3-hypothesis", "pytest": "python3-pytest",
+    "numpy": "python3-numpy", "numba": "python3-numba", "yaml": "python3-yaml", "torch": "python3-torch",
+    "scipy": "python3-scipy", "matplotlib": "python3-matplotlib", "tqdm": "python3-tqdm",
+    "rosbags": "python3-rosbags-pip", "gymnasium": "python3-gymnasium-pip", "hypothesis": "python3-hypothesis",
+    "pytest": "python3-pytest",
 }
 NO_ROSDEP_KEY = {"ortools", "mcap", "safetensors", "pettingzoo", "dacite", "ray"}  # rosdistro has none (2026-08)
 

@@ -10,12 +10,15 @@
 * ``solver="ortools"``: the same integer program, one-hot binaries per agent, solved by SCIP through
   OR-Tools with a zero optimality gap.
 
-``allocate_batch`` / ``best_values`` solve many instances at once (the TD targets of a minibatch).
+``allocate_batch`` / ``best_values`` solve many instances at once (the TD targets of a minibatch) with the same DP,
+compiled by numba: a gradient update solves 256 such programs of 120 agents, and a loop of numpy calls over agents
+and actions spent most of its time on the calls.
 Ties go to fewer chutes, so the DP is deterministic.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 SOLVERS = ("dp", "ortools")
@@ -163,95 +166,61 @@ def allocate_batch(
 ) -> tuple[np.ndarray | None, np.ndarray] | tuple[np.ndarray | None, np.ndarray, np.ndarray]:
     """Many instances at once: q (B, N, A+1), budgets (B,) -> (actions (B, N) or None, values (B,)).
 
-    One DP over agents, vectorised over instances and chutes (a sliding window per action). No agent
-    needs more chutes than its unconstrained best action, so the chute axis stops at min(budget + 1,
-    sum of best actions); instances are grouped by that width so that a few large budgets (the first
-    steps of a day) do not widen the many small ones. ``dtype=np.float32`` halves the cost (training
-    targets). With ``marginal=True`` also returns the value of one more chute, V(budget+1) - V(budget)
-    (the budget's shadow price), as a third array.
+    The DP over agents, compiled (numba) and run instance by instance, each on its own chute axis: no agent
+    needs more chutes than its unconstrained best action, so instance k's axis stops at min(budget + 1, sum of
+    its best actions) and agent i's loop at its own best action. ``dtype=np.float32`` for training targets (the
+    network's precision). With ``marginal=True`` also returns the value of one more chute, V(budget+1) -
+    V(budget) (the budget's shadow price), as a third array.
     """
-    q = _check_q(q, batched=True).astype(dtype, copy=False)
+    q = np.ascontiguousarray(_check_q(q, batched=True).astype(dtype, copy=False))
     B, N, A1 = q.shape
     greedy = np.argmax(q, axis=2)
     budgets = _check_budgets(budgets, B)
     b = np.minimum(budgets, greedy.sum(axis=1))
     b_plus = np.minimum(budgets + 1, greedy.sum(axis=1))
-    actions = np.zeros((B, N), dtype=np.int64) if want_actions else None
-    values = np.zeros(B)
-    upper = np.zeros(B)
-    for idx in _width_groups(b_plus, greedy):
-        a, v, u = _batch_dp(q[idx], greedy[idx], b[idx], b_plus[idx], want_actions)
-        values[idx], upper[idx] = v, u
-        if want_actions:
-            actions[idx] = a
+    actions = np.zeros((B, N), dtype=np.int64)
+    values, upper = np.zeros(B), np.zeros(B)
+    _dp_kernel(q, greedy, b, b_plus, want_actions, actions, values, upper)
+    out = actions if want_actions else None
     if marginal:
-        return actions, values, upper - values
-    return actions, values
+        return out, values, upper - values
+    return out, values
 
 
-# One numpy call of the DP against one element it touches: about 0.5 us and 0.3 ns (float32) on the
-# project's 2-core machine. Only the ratio matters: it decides when splitting a batch by width pays.
-_CALL_COST, _ELEMENT_COST = 1.0, 6.0e-4
-
-
-def _dp_cost(n: int, width: int, a_top: np.ndarray) -> float:
-    calls = a_top.size + np.minimum(a_top, width).sum()
-    return calls * (_CALL_COST + _ELEMENT_COST * n * (width + 1))
-
-
-def _width_groups(b_plus: np.ndarray, greedy: np.ndarray) -> list[np.ndarray]:
-    """Split the instances, sorted by chute-axis width, where the estimated DP cost falls; recursively."""
-    order = np.argsort(b_plus, kind="stable")
-    if order.size < 2:
-        return [order]
-    w = b_plus[order]
-    a_top = greedy.max(axis=0)
-    whole = _dp_cost(order.size, int(w[-1]), a_top)
-    best, cut = whole, 0
-    for k in np.flatnonzero(np.diff(w)) + 1:  # cut between different widths only
-        c = _dp_cost(int(k), int(w[k - 1]), a_top) + _dp_cost(order.size - int(k), int(w[-1]), a_top)
-        if c < best:
-            best, cut = c, int(k)
-    if cut == 0:
-        return [order]
-    return [part[i] for part in (order[:cut], order[cut:]) for i in _width_groups(b_plus[part], greedy[part])]
-
-
-def _batch_dp(q: np.ndarray, greedy: np.ndarray, b: np.ndarray, b_plus: np.ndarray, want_actions: bool):
+@numba.njit(cache=True, nogil=True)
+def _dp_kernel(q, greedy, b, b_plus, want_actions, actions, values, upper):
+    """v[m]: the best value of agents 0..i with at most m chutes, in q's dtype (the same additions, in the same
+    order, as a DP in numpy would make). A larger action replaces a smaller one only if strictly better, so
+    ties go to fewer chutes."""
     B, N, A1 = q.shape
-    dtype = q.dtype
-    M = int(b_plus.max()) if B else 0
-    # actions above an agent's greedy action are dominated, so agent i needs a only up to its largest
-    # greedy action in the batch (when Q' want few chutes, most of this loop is skipped)
-    a_top = greedy.max(axis=0) if B else np.zeros(N, dtype=np.int64)
-    v = np.zeros((B, M + 1), dtype=dtype)
-    choice = np.zeros((N, B, M + 1), dtype=np.int16) if want_actions else None
-    cand_buf = np.empty((B, M + 1), dtype=dtype)
-    better_buf = np.empty((B, M + 1), dtype=bool)
-    for i in range(N):
-        new = v + q[:, i, 0:1]
-        for a in range(1, min(int(a_top[i]), M) + 1):
-            cand = cand_buf[:, : M + 1 - a]
-            np.add(v[:, : M + 1 - a], q[:, i, a : a + 1], out=cand)
-            if want_actions:
-                better = better_buf[:, : M + 1 - a]
-                np.greater(cand, new[:, a:], out=better)
-                np.copyto(new[:, a:], cand, where=better)
-                np.copyto(choice[i, :, a:], a, where=better)
-            else:
-                np.maximum(new[:, a:], cand, out=new[:, a:])
-        v = new
-    rows = np.arange(B)
-    values = v[rows, b].astype(np.float64)
-    actions = None
-    if want_actions:
-        actions = np.zeros((B, N), dtype=np.int64)
-        m = b.copy()
-        for i in range(N - 1, -1, -1):
-            a = choice[i, rows, m]
-            actions[:, i] = a
-            m = m - a
-    return actions, values, v[rows, b_plus].astype(np.float64)
+    width = int(b_plus.max()) + 1 if B else 1
+    v = np.zeros(width, dtype=q.dtype)
+    new = np.zeros(width, dtype=q.dtype)
+    choice = np.zeros((N, width), dtype=np.int16)
+    for k in range(B):
+        M = b_plus[k]
+        v[: M + 1] = 0
+        for i in range(N):
+            base = q[k, i, 0]
+            for m in range(M + 1):
+                new[m] = v[m] + base
+                choice[i, m] = 0
+            for a in range(1, min(greedy[k, i], M) + 1):
+                qa = q[k, i, a]
+                for m in range(a, M + 1):
+                    c = v[m - a] + qa
+                    if c > new[m]:
+                        new[m] = c
+                        choice[i, m] = a
+            v, new = new, v
+        values[k] = v[b[k]]
+        upper[k] = v[M]
+        if want_actions:
+            m = b[k]
+            for i in range(N - 1, -1, -1):
+                a = choice[i, m]
+                actions[k, i] = a
+                m -= a
 
 
 def best_values(q, budgets, dtype=np.float64) -> np.ndarray:
