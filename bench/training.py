@@ -70,6 +70,9 @@ def bench(name: str, episodes: int, cb_episodes: int, scale_to: int | None) -> N
 # issue 10's lockstep settings (docs/learning_ablation.md, "Issue 10's levers"): 16 days at once, one update
 # of 256 transitions per 16 environment steps (16 sampled transitions per step instead of 64)
 LOCKSTEP = {"n_envs": 16, "train_every": 16, "batch_size": 256}
+# where issue 10 started, quoted from it (sequential training, this machine): environment steps a second, and
+# milliseconds a gradient update of 64 transitions took
+ISSUE_START_STEPS_PER_S, ISSUE_START_UPDATE_MS = 26.0, 30.0
 
 
 def throughput(episodes: int) -> None:
@@ -90,6 +93,11 @@ def throughput(episodes: int) -> None:
     (s0, u0, x0), (s1, u1, x1) = rates.values()
     print(f"  lockstep / sequential: env steps {s1 / s0:.2f} x, updates {u1 / u0:.2f} x, sampled transitions "
           f"{x1 / x0:.2f} x")
+    start_s, start_ms = ISSUE_START_STEPS_PER_S, ISSUE_START_UPDATE_MS
+    x_start = 64 * 1e3 / start_ms
+    print(f"  against issue 10's start ({start_s:.0f} env steps/s, {start_ms:.0f} ms an update of 64 = {x_start:.0f} "
+          f"sampled transitions/s): lockstep env steps {s1 / start_s:.1f} x, sampled transitions {x1 / x_start:.1f} x; "
+          f"sequential env steps {s0 / start_s:.1f} x, updates of 64 {u0 * start_ms / 1e3:.1f} x")
     update_cost(sc, base.with_overrides(**LOCKSTEP, learning_starts=10**9))
 
 
@@ -119,7 +127,7 @@ def update_cost(sc: Scenario, cfg, repeats: int = 5) -> None:
         _, t_net = timed(lambda batch=batch: [passes(batch) for _ in range(repeats)])
         print(f"  an update of {b}: {1e3 * t_update / repeats:.1f} ms ({1e3 * t_update / repeats / b:.3f} ms per "
               f"sampled transition); the TD target's exact DP {1e3 * t_dp / repeats:.1f} ms, the network's passes "
-              f"{1e3 * t_net / repeats:.1f} ms")
+              f"{1e3 * t_net / repeats:.1f} ms, so at most {b * repeats / t_net:.0f} sampled transitions/s on one core")
 
 
 def main() -> None:
