@@ -77,6 +77,8 @@ models: $(STAMP)
 	$(PY) -m chute_mapper.reports.ship_models --scenario large_scale --choose runs/levers/lockstep/seed* runs/levers/reactive_hint/seed* \
 		runs/levers/warm_start/seed* runs/levers/DQfD_during_RL/seed* runs/levers/induction/seed* \
 		runs/levers/induction_rule/seed* runs/levers/lighter_imitation/seed* runs/levers/Q_CB_online/seed* \
+		runs/levers/chute_price_0.005/seed* runs/levers/chute_price_0.02/seed* runs/levers/fewer_updates/seed* \
+		runs/levers/larger_batches/seed* \
 		--reproduce "$(PY) launch_scripts/private_netns.py -- $(PY) -m chute_mapper.reports.levers --runs runs/levers --out docs"
 
 # the shipped recordings: two synthetic-history days of each of the 21 groups, and one demo run

@@ -206,3 +206,14 @@ def test_the_simplified_rows_keep_the_settings_they_were_measured_at(tmp_path):
     for _, _, settings, slug in QCB_METHODS:
         for key, pinned in QCB_BASE.items():
             assert getattr(by_name[slug], key) == settings.get(key, pinned), (slug, key)
+
+
+def test_every_lever_is_a_candidate_of_the_shipping_rule():
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "Makefile").read_text()
+    start = text.index("\nmodels:")
+    models = text[start:text.index("\n\n", start)]
+    for name, _, _ in levers.LEVERS:
+        slug = name.strip("+ ").replace(" ", "_")
+        assert f"runs/levers/{slug}/seed*" in models, f"make models does not consider lever {name!r}"

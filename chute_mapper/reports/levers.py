@@ -46,6 +46,7 @@ from sim_node.seeds import day_seed, policy_seed
 COMMAND = (".venv/bin/python launch_scripts/private_netns.py -- .venv/bin/python -m chute_mapper.reports.levers "
            "--runs runs/levers --out docs")
 START, END = "<!-- levers:start -->", "<!-- levers:end -->"
+DP_COMPILED = "876b67e"  # the commit that compiled the batched DP (mapping/allocation.py)
 LOCKSTEP = {"n_envs": 16, "train_every": 16, "batch_size": 256, "eval_days": 2, "eval_every": 25}
 HINT = {"observation": "reactive_hint"}
 WARM = {"warm_start_days": 42, "warm_start_updates": 1500, "imitation_margin": 0.005, "imitation_weight": 10.0,
@@ -82,6 +83,12 @@ LEVERS: tuple[tuple[str, str, dict], ...] = (
      {**RULE, "chute_price": 0.005}),
     ("chute price 0.02", "+ induction rule's settings, each agent's TD reward less 0.02 per chute it takes",
      {**RULE, "chute_price": 0.02}),
+    # "fewer but larger gradient updates" (issue 10): what the updates' share of training time buys; the target
+    # network still follows every 200th update, so every 6,400 steps instead of 3,200
+    ("fewer updates", "+ induction rule's settings, one update of 256 per 32 steps (8 sampled transitions per step "
+     "instead of 16)", {**RULE, "train_every": 32}),
+    ("larger batches", "+ induction rule's settings, one update of 512 per 32 steps (16 sampled transitions per "
+     "step, in half as many updates)", {**RULE, "train_every": 32, "batch_size": 512}),
 )
 GROUP_SELECTION = {"Q_CB online": "cb_online"}  # every other lever picks the worst group exhaustively (eq. 17)
 
@@ -408,7 +415,7 @@ def measure(paths: dict[tuple[str, int], Path], days: int, test_seed: int, befor
                              "no_worse_than_tuned_induction": int((r <= induction + 1e-12).sum()),
                              "selected_episode": m.training.extra.get("selected_episode"),
                              "warm_start_validation": m.training.extra.get("warm_start_validation"),
-                             "wall_s": m.training.wall_s})
+                             "wall_s": m.training.wall_s, "git_commit": _commit(m)})
         out["levers"][name] = {
             "what": what, "settings": settings, "seeds": per_seed,
             "mean": _paired([s["mean"] for s in per_seed]), "worst": _paired([s["worst"] for s in per_seed]),
@@ -418,6 +425,10 @@ def measure(paths: dict[tuple[str, int], Path], days: int, test_seed: int, befor
             "worst_minus_tuned_induction": _paired([s["worst"] - out["tuned_induction"]["worst"] for s in per_seed]),
         }
     return out
+
+
+def _commit(manifest) -> str | None:
+    return (manifest.extra.get("code_version") or {}).get("git_commit")
 
 
 def _pm(d: dict, scale: float = 100.0) -> str:
@@ -443,8 +454,8 @@ def markdown(m: dict, episodes: int, q: dict | None = None) -> list[str]:
             if bf else ""), "",
          "| lever (cumulative) | what | seeds | mean | worst group | mean − tuned | worst − tuned | "
          "groups no worse than tuned (of 21) | mean − tuned induction | worst − tuned induction | "
-         "groups no worse than tuned induction | training s |",
-         "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+         "groups no worse than tuned induction | training s | trained at |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, lv in m["levers"].items():
         seeds = lv["seeds"]
         if not seeds:
@@ -454,12 +465,16 @@ def markdown(m: dict, episodes: int, q: dict | None = None) -> list[str]:
         wall = np.mean([s["wall_s"] for s in seeds])
         mi, wi = lv.get("mean_minus_tuned_induction"), lv.get("worst_minus_tuned_induction")
         hits = [s["hit_rate"] for s in seeds if "hit_rate" in s]
+        commits = "/".join(sorted({(s.get("git_commit") or "?")[:7] for s in seeds}))
         what = lv["what"] + (f" (Q_CB names the worst group at {100 * np.mean(hits):.0f} % of test-day steps: "
                              f"{', '.join(f'{100 * h:.0f}' for h in hits)})" if hits else "")
         L.append(f"| {name} | {what} | {len(seeds)} | {100 * lv['mean']['mean']:.2f} | "
                  f"{100 * lv['worst']['mean']:.2f} | {_pm(lv['mean_minus_tuned'])} | {_pm(lv['worst_minus_tuned'])} | "
-                 f"{nw} | {_pm(mi) if mi else '–'} | {_pm(wi) if wi else '–'} | {nwi} | {wall:.0f} |")
-    L += ["", _verdict(m)]
+                 f"{nw} | {_pm(mi) if mi else '–'} | {_pm(wi) if wi else '–'} | {nwi} | {wall:.0f} | {commits} |")
+    L += ["", "Training s: each run's wall time, two runs at a time on the 2 cores. *Trained at*: the commit of each "
+          f"lever's runs. The TD target's DP was compiled at {DP_COMPILED} (an update of 256 about half as long, "
+          "docs/learning.md), so training times compare only between rows trained on the same side of it; the DP's "
+          "results are the same on both sides.", "", _verdict(m)]
     if q:
         L += qcb_markdown(q)
     L += ["", END]
