@@ -15,3 +15,6 @@ def policy_seed(seed: int, day: int) -> list[int]:
 
 
 VALIDATION_SEED = 900001  # validation days (checkpoint selection, tuning): [VALIDATION_SEED, day]
+# choosing among trained models (the shipping rule, chute_mapper/reports/ship_models.py): validation days that no
+# checkpoint selection or rule tuning saw, so the choice does not reward the luck of those selections
+SELECTION_SEED = 900002

@@ -82,3 +82,21 @@ def test_the_readme_quotes_the_shipped_models_check_and_the_levers_test_days():
     assert quoted is not None
     assert [float(x) for x in quoted.groups()] == [round(100 * v, 2) for v in (mi["mean"], mi["se"], wi["mean"],
                                                                               wi["se"])]
+
+
+@pytest.mark.parametrize("name", ["simplified", "large_scale"])
+def test_the_shipped_models_were_chosen_on_days_no_other_selection_saw(name):
+    """Checkpoints are chosen and the rules tuned on [VALIDATION_SEED, day]; the shipping rule measures on another
+    seed, so a candidate's or a rule's luck on those days does not decide what ships."""
+    import yaml
+
+    from chute_mapper.learning.deployment import SELECTION_DAYS
+    from chute_mapper.mapping.tuning import shipped_path
+    from sim_node.seeds import SELECTION_SEED, VALIDATION_SEED
+
+    m = read_manifest(resolve_model("default", name))
+    assert m.extra[KEY]["seed"] == SELECTION_SEED != VALIDATION_SEED
+    assert m.extra[KEY]["days_per_group"] == m.extra["shipped"]["selection"]["days_per_group"] == SELECTION_DAYS
+    for rule in ("reactive", "induction"):
+        tuned = yaml.safe_load(shipped_path(name, rule).read_text())
+        assert tuned["validation"]["seed"] == VALIDATION_SEED

@@ -3,7 +3,9 @@ induction rule (mapping/induction_rule.py) where the scenario has one, on valida
 model's manifest and said out loud where the model is used.
 
 The rule (issue 10): a model beats a rule when both its mean and its worst-group recirculation rate are lower
-on the same validation days (``[VALIDATION_SEED, day]``: never training or test days). A shipped model that
+on the same validation days: ``SELECTION_DAYS`` of every group from ``[SELECTION_SEED, day]``, never training or
+test days, nor the days that chose the model's checkpoint or tuned the rules (``VALIDATION_SEED``): a model and a
+rule picked on those days would each carry the luck of that pick. A shipped model that
 does not beat the tuned reactive rule, or the tuned induction rule, is still shipped, with a warning that
 ``chute-mapper evaluate --model default`` prints and the mapper publishes on ``/mapper/info``; nothing hides it.
 """
@@ -19,14 +21,17 @@ from chute_mapper.mapping.evaluation import evaluate, summarise
 from chute_mapper.mapping.tuning import load_tuned
 from sim_node.config import ConfigError, ScenarioConfig
 from sim_node.scenario import Scenario
-from sim_node.seeds import VALIDATION_SEED
+from sim_node.seeds import SELECTION_SEED
 
 KEY = "deployment_check"
+# days per group: candidates for shipping differ by hundredths of a point, and 2 days per group (what checkpoint
+# selection uses) picked on the large floor a model that was the worst of its lever on the test days
+SELECTION_DAYS = 6
 
 
-def _figures(scenario: Scenario, policy, days: int) -> dict:
+def _figures(scenario: Scenario, policy, days: int, seed: int) -> dict:
     groups = list(range(len(scenario.groups)))
-    s = summarise(evaluate(scenario.floor(), policy, groups, days, [VALIDATION_SEED], scenario.groups.labels))
+    s = summarise(evaluate(scenario.floor(), policy, groups, days, [seed], scenario.groups.labels))
     return {"mean": round(s["mean"], 6), "worst": round(s["worst"], 6), "worst_group": int(s["worst_group"])}
 
 
@@ -34,23 +39,24 @@ def _beats(a: dict, b: dict) -> bool:
     return a["mean"] < b["mean"] and a["worst"] < b["worst"]
 
 
-def deployment_check(scenario: Scenario, model: str | Path, days: int = 2) -> dict:
+def deployment_check(scenario: Scenario, model: str | Path, days: int = SELECTION_DAYS,
+                     seed: int = SELECTION_SEED) -> dict:
     """The model, the reactive rule, the tuned reactive rule and (if the scenario has it) the tuned induction rule on
-    ``days`` validation days of every group."""
+    ``days`` validation days of every group from ``seed``."""
     cfg = scenario.config.floor
     fig = {
-        "model": _figures(scenario, load_policy(model, cfg), days),
-        "reactive": _figures(scenario, ReactivePolicy(cfg), days),
-        "reactive (tuned)": _figures(scenario, ReactivePolicy(cfg, load_tuned(scenario.name)), days),
+        "model": _figures(scenario, load_policy(model, cfg), days, seed),
+        "reactive": _figures(scenario, ReactivePolicy(cfg), days, seed),
+        "reactive (tuned)": _figures(scenario, ReactivePolicy(cfg, load_tuned(scenario.name)), days, seed),
     }
     try:
         induction = make_baseline("tuned_induction", cfg, scenario=scenario.name)
     except ConfigError:  # no tuned induction rule shipped for this scenario
         induction = None
     if induction is not None:
-        fig["induction (tuned)"] = _figures(scenario, induction, days)
+        fig["induction (tuned)"] = _figures(scenario, induction, days, seed)
     return {
-        "seed": VALIDATION_SEED, "days_per_group": days, "groups": "all", **fig,
+        "seed": seed, "days_per_group": days, "groups": "all", **fig,
         "beats_reactive": _beats(fig["model"], fig["reactive"]),
         "beats_tuned_reactive": _beats(fig["model"], fig["reactive (tuned)"]),
         **({"beats_tuned_induction": _beats(fig["model"], fig["induction (tuned)"])} if induction is not None else {}),

@@ -3,12 +3,13 @@
     .venv/bin/python -m chute_mapper.reports.ship_models --runs runs/report          # the report's DRMARL (Q_CB)
     .venv/bin/python -m chute_mapper.reports.ship_models --scenario large_scale --choose runs/levers/*/seed*
 
-``--choose`` applies the shipping rule (issue 10) to candidate model directories, on validation days only: every
-candidate is measured with ``deployment_check``; among those that beat every tuned rule (reactive, and induction
-where the scenario has one: lower mean AND lower worst group) the one with the lowest worst group is shipped; if
-none does, among those that beat tuned reactive; if none does either, the one with the lowest worst group is
-shipped anyway, and its manifest (hence ``evaluate --model default`` and ``/mapper/info``) says which tuned rule it
-does not beat. The manifest records every candidate's figures and the rule.
+``--choose`` applies the shipping rule (issue 10) to candidate model directories, on validation days only, and on
+days that neither chose the candidates' checkpoints nor tuned the rules (``deployment.SELECTION_DAYS`` per group of
+``sim_node.seeds.SELECTION_SEED``): every candidate is measured with ``deployment_check``; among those that beat
+every tuned rule (reactive, and induction where the scenario has one: lower mean AND lower worst group) the one
+with the lowest worst group is shipped; if none does, among those that beat tuned reactive; if none does either,
+the one with the lowest worst group is shipped anyway, and its manifest (hence ``evaluate --model default`` and
+``/mapper/info``) says which tuned rule it does not beat. The manifest records every candidate's figures and the rule.
 
 The shipped manifest keeps the training manifest (command, config, seed, code version, evaluation) and
 adds where it was copied from, the one command that trains it again from nothing, and its validation figures
@@ -23,11 +24,12 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from chute_mapper.learning.deployment import KEY, beats_every_tuned_rule, deployment_check
+from chute_mapper.learning.deployment import KEY, SELECTION_DAYS, beats_every_tuned_rule, deployment_check
 from chute_mapper.learning.learned_policy import load_policy
 from chute_mapper.learning.model_io import WEIGHTS, load_model, read_manifest, save_manifest
 from chute_mapper.learning.training.train import summary
 from sim_node.scenario import Scenario
+from sim_node.seeds import SELECTION_SEED
 
 PACKAGE_MODELS = Path(__file__).resolve().parents[1] / "models"
 
@@ -51,12 +53,13 @@ def ship(runs: Path, scenario: str, seed: int = 0) -> Path:
     return recheck(scenario)
 
 
-RULE = ("validation days only: among the candidates that beat every tuned rule (lower mean and lower worst group), "
-        "else among those that beat tuned reactive, the lowest worst group; if none does, the lowest worst group, "
-        "shipped with the warning")
+RULE = (f"validation days only ({SELECTION_DAYS} per group of seed {SELECTION_SEED}, which neither checkpoint "
+        "selection nor rule tuning used): among the candidates that beat every tuned rule (lower mean and lower worst "
+        "group), else among those that beat tuned reactive, the lowest worst group; if none does, the lowest worst "
+        "group, shipped with the warning")
 
 
-def choose(scenario: str, candidates: list[Path], days: int = 2) -> tuple[Path, list[dict]]:
+def choose(scenario: str, candidates: list[Path], days: int = SELECTION_DAYS) -> tuple[Path, list[dict]]:
     """The candidate the shipping rule picks, and every candidate's validation figures."""
     sc = Scenario.load(scenario)
     rows = []
@@ -71,7 +74,7 @@ def choose(scenario: str, candidates: list[Path], days: int = 2) -> tuple[Path, 
     return Path(best["path"]), rows
 
 
-def ship_chosen(scenario: str, candidates: list[Path], reproduce: str, days: int = 2) -> Path:
+def ship_chosen(scenario: str, candidates: list[Path], reproduce: str, days: int = SELECTION_DAYS) -> Path:
     src, rows = choose(scenario, candidates, days)
     manifest = read_manifest(src)
     dst = PACKAGE_MODELS / scenario
@@ -87,7 +90,7 @@ def ship_chosen(scenario: str, candidates: list[Path], reproduce: str, days: int
     return recheck(scenario, days)
 
 
-def recheck(scenario: str, days: int = 2) -> Path:
+def recheck(scenario: str, days: int = SELECTION_DAYS) -> Path:
     """Measure the shipped model against the plain and the tuned reactive rule on validation days and record
     it in its manifest (the warning users see comes from there)."""
     dst = PACKAGE_MODELS / scenario
