@@ -17,7 +17,7 @@ rosbag2_bagfile_information:
       - history: keep_last
         depth: 200
         reliability: reliable
-        durability: volatile
+        durability: transient_local
         deadline:
           sec: 2147483647
           nsec: 4294967295
@@ -61,7 +61,7 @@ rosbag2_bagfile_information:
       - history: keep_last
         depth: 200
         reliability: reliable
-        durability: volatile
+        durability: transient_local
         deadline:
           sec: 2147483647
           nsec: 4294967295
@@ -83,7 +83,7 @@ rosbag2_bagfile_information:
       - history: keep_last
         depth: 200
         reliability: reliable
-        durability: volatile
+        durability: transient_local
         deadline:
           sec: 2147483647
           nsec: 4294967295
@@ -105,7 +105,7 @@ rosbag2_bagfile_information:
       - history: keep_last
         depth: 200
         reliability: reliable
-        durability: volatile
+        durability: transient_local
         deadline:
           sec: 2147483647
           nsec: 4294967295
@@ -149,7 +149,7 @@ rosbag2_bagfile_information:
       - history: keep_last
         depth: 200
         reliability: reliable
-        durability: volatile
+        durability: transient_local
         deadline:
           sec: 2147483647
           nsec: 4294967295
@@ -171,7 +171,7 @@ rosbag2_bagfile_information:
       - history: keep_last
         depth: 200
         reliability: reliable
-        durability: volatile
+        durability: transient_local
         deadline:
           sec: 2147483647
           nsec: 4294967295
@@ -215,7 +215,7 @@ rosbag2_bagfile_information:
       - history: keep_last
         depth: 200
         reliability: reliable
-        durability: volatile
+        durability: transient_local
         deadline:
           sec: 2147483647
           nsec: 4294967295
@@ -262,5 +262,5 @@ rosbag2_bagfile_information:
     message_count: 929
   custom_data:
     recorded_by: chute_mapper recorder
-    closed_at: '2026-12-14T13:55:52+00:00'
+    closed_at: '2026-12-14T21:27:47+00:00'
   ros_distro: jazzy
