@@ -7,7 +7,7 @@ rosbag2_bagfile_information:
     nanoseconds: 119876400000000000
   starting_time:
     nanoseconds_since_epoch: 1613023200000000000
-  message_count: 33350
+  message_count: 38978
   topics_with_message_count:
   - topic_metadata:
       name: /clock
@@ -17,7 +17,7 @@ rosbag2_bagfile_information:
       - history: keep_last
         depth: 200
         reliability: reliable
-        durability: volatile
+        durability: transient_local
         deadline:
           sec: 2147483647
           nsec: 4294967295
@@ -61,7 +61,7 @@ rosbag2_bagfile_information:
       - history: keep_last
         depth: 200
         reliability: reliable
-        durability: volatile
+        durability: transient_local
         deadline:
           sec: 2147483647
           nsec: 4294967295
@@ -83,7 +83,7 @@ rosbag2_bagfile_information:
       - history: keep_last
         depth: 200
         reliability: reliable
-        durability: volatile
+        durability: transient_local
         deadline:
           sec: 2147483647
           nsec: 4294967295
@@ -105,7 +105,7 @@ rosbag2_bagfile_information:
       - history: keep_last
         depth: 200
         reliability: reliable
-        durability: volatile
+        durability: transient_local
         deadline:
           sec: 2147483647
           nsec: 4294967295
@@ -149,7 +149,7 @@ rosbag2_bagfile_information:
       - history: keep_last
         depth: 200
         reliability: reliable
-        durability: volatile
+        durability: transient_local
         deadline:
           sec: 2147483647
           nsec: 4294967295
@@ -171,7 +171,7 @@ rosbag2_bagfile_information:
       - history: keep_last
         depth: 200
         reliability: reliable
-        durability: volatile
+        durability: transient_local
         deadline:
           sec: 2147483647
           nsec: 4294967295
@@ -206,7 +206,51 @@ rosbag2_bagfile_information:
           nsec: 4294967295
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
-    message_count: 1
+    message_count: 43
+  - topic_metadata:
+      name: /mapper/shift
+      type: std_msgs/msg/Float64MultiArray
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: keep_last
+        depth: 200
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 2147483647
+          nsec: 4294967295
+        lifespan:
+          sec: 2147483647
+          nsec: 4294967295
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 2147483647
+          nsec: 4294967295
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
+    message_count: 5544
+  - topic_metadata:
+      name: /mapper/day_report
+      type: diagnostic_msgs/msg/DiagnosticArray
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: keep_last
+        depth: 100
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 2147483647
+          nsec: 4294967295
+        lifespan:
+          sec: 2147483647
+          nsec: 4294967295
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 2147483647
+          nsec: 4294967295
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
+    message_count: 42
   compression_format: ''
   compression_mode: ''
   files:
@@ -215,8 +259,8 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 1613023200000000000
     duration:
       nanoseconds: 119876400000000000
-    message_count: 33350
+    message_count: 38978
   custom_data:
     recorded_by: chute_mapper recorder
-    closed_at: '2026-12-13T23:27:14+00:00'
+    closed_at: '2026-12-14T21:29:40+00:00'
   ros_distro: jazzy
