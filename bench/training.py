@@ -84,15 +84,18 @@ def throughput(episodes: int) -> None:
     allg = list(range(len(sc.groups)))
     print(f"large_scale training throughput ({episodes} episodes each, MARL on all groups, learning from step 133)")
     rates = {}
-    for label, kw in (("sequential (defaults)", {}), ("lockstep " + str(LOCKSTEP), LOCKSTEP)):
+    # the third: one run alone on the machine, its network on both cores (what the two-at-a-time sweeps leave out)
+    for label, kw in (("sequential (defaults)", {}), ("lockstep " + str(LOCKSTEP), LOCKSTEP),
+                      ("lockstep, torch_threads 2", {**LOCKSTEP, "torch_threads": 2})):
         cfg = base.with_overrides(**kw)
         res, t = timed(lambda cfg=cfg: train_vdn(sc, cfg, EpisodeGroups(allg), 0, progress=False))
         rates[label] = (res.env_steps / t, res.updates / t, res.updates * cfg.batch_size / t)
         s, u, x = rates[label]
         print(f"  {label:<62s} {s:7.1f} env steps/s {u:6.1f} updates/s {x:7.0f} sampled transitions/s")
-    (s0, u0, x0), (s1, u1, x1) = rates.values()
+    (s0, u0, x0), (s1, u1, x1), (s2, _, x2) = rates.values()
     print(f"  lockstep / sequential: env steps {s1 / s0:.2f} x, updates {u1 / u0:.2f} x, sampled transitions "
-          f"{x1 / x0:.2f} x")
+          f"{x1 / x0:.2f} x; two torch threads / one, in lockstep: env steps {s2 / s1:.2f} x, sampled transitions "
+          f"{x2 / x1:.2f} x")
     start_s, start_ms = ISSUE_START_STEPS_PER_S, ISSUE_START_UPDATE_MS
     x_start = 64 * 1e3 / start_ms
     print(f"  against issue 10's start ({start_s:.0f} env steps/s, {start_ms:.0f} ms an update of 64 = {x_start:.0f} "
@@ -108,6 +111,7 @@ def update_cost(sc: Scenario, cfg, repeats: int = 5) -> None:
     from chute_mapper.learning.training import loop
     from chute_mapper.mapping.allocation import allocate_batch
 
+    torch.set_num_threads(cfg.torch_threads)  # one core, whatever the runs before it set
     parts = loop._parts(sc, cfg, EpisodeGroups(list(range(len(sc.groups)))), 0, None)
     loop._run_days(parts, sc, cfg, 0, 0, cfg.n_envs, loop.TrainResult(parts["net"], parts["shape"]), 0.0)
     learner, buffer = parts["learner"], parts["buffer"]
