@@ -167,7 +167,8 @@ def test_the_simplified_analysis_says_which_learners_settle():
 def test_the_group_specific_learner_says_what_the_chute_price_does_to_it_on_validation_days():
     from chute_mapper.reports.compute import GS_PRICED
 
-    data = SimpleNamespace(group_specific_validation={"MARL (group-specific)": [0.96, 0.94], GS_PRICED: [1.39, 1.24]})
+    data = SimpleNamespace(group_specific_validation={"MARL (group-specific)": [0.96, 0.94], GS_PRICED: [1.39, 1.24]},
+                           labels=[f"g{i}" for i in range(9)])
     (_, line) = render_simplified._group_specific_price(data)
     assert "0.95% without it and 1.31% with it (per seed: 0.96 vs 1.39, 0.94 vs 1.24), lower without." in line
     data.group_specific_validation[GS_PRICED] = [0.90, 0.90]

@@ -71,9 +71,7 @@ LEVERS: tuple[tuple[str, str, dict], ...] = (
      "observation in place of reactive's",
      RULE),
     ("+ lighter imitation", "the imitation loss during RL at weight 1 instead of 10, so RL can move further from "
-     "the rule",
-     {**LOCKSTEP, **WARM, "observation": "induction_hint", "demonstrator": "tuned_induction",
-      "warm_start_updates": 3000, "lr": 0.001, "imitation_weight_rl": 1.0, "eps_start": 0.1, "eps_end": 0.02}),
+     "the rule", {**RULE, "imitation_weight_rl": 1.0}),
     ("Q_CB online", "+ induction rule's settings, each step's group picked by Q_CB refitted online (Algorithm 1 "
      "first: MARL with the same settings, then Q_CB) instead of exhaustively",
      RULE),

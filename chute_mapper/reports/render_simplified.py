@@ -284,8 +284,8 @@ def _group_specific_price(data: SimplifiedResults) -> list[str]:
     better = "lower" if np.mean(off) < np.mean(on) else "not lower"
     return ["",
             "- Group-specific MARL (the lower bound) is trained without the chute price that every other learner "
-            "here trains with (docs/learning.md): on validation days the mean over the 9 groups of its chosen "
-            "checkpoints is "
+            f"here trains with (docs/learning.md): on validation days the mean over the {len(data.labels)} groups of "
+            "its chosen checkpoints is "
             f"{np.mean(off):.2f}% without it and {np.mean(on):.2f}% with it (per seed: "
             + ", ".join(f"{a:.2f} vs {b:.2f}" for a, b in zip(off, on)) + f"), {better} without."]
 

@@ -120,14 +120,16 @@ def simulated_steps(path: Path):
     return "" if steps is None else steps
 
 
-def validation_curve(path: Path) -> tuple[list[float], list[float]]:
-    """Worst-group recirculation (%) of the validation runs during training, against training wall time."""
+def validation_curve(path: Path, statistic: str = "worst") -> tuple[list[float], list[float]]:
+    """Worst-group (or, ``statistic="mean"``, mean) recirculation (%) of the validation runs during training,
+    against training wall time."""
+    column = f"eval_{statistic}_recirculation_rate"
     xs, ys = [], []
     with open(path / "curves.csv") as fh:
         for row in csv.DictReader(fh):
-            if row["eval_worst_recirculation_rate"]:
+            if row[column]:
                 xs.append(float(row["wall_s"]))
-                ys.append(100 * float(row["eval_worst_recirculation_rate"]))
+                ys.append(100 * float(row[column]))
     return xs, ys
 
 
@@ -140,13 +142,7 @@ def good_checkpoints(curves: list[list[float]], margin: float) -> tuple[float, l
 
 def member_validation_means(run: Path) -> list[float]:
     """A group-specific run's members: each one's best validation mean recirculation (%), the checkpoint MARL keeps."""
-    out = []
-    for member in sorted(Path(run).glob("group_*")):
-        with open(member / "curves.csv") as fh:
-            means = [float(r["eval_mean_recirculation_rate"]) for r in csv.DictReader(fh)
-                     if r["eval_mean_recirculation_rate"]]
-        out.append(100 * min(means))
-    return out
+    return [min(validation_curve(member, "mean")[1]) for member in sorted(Path(run).glob("group_*"))]
 
 
 SETTLED_TAIL = 10  # a run has settled at a good policy when its last this many validation checkpoints are good
