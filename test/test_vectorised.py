@@ -225,6 +225,34 @@ def test_online_q_cb_learns_during_drmarl_logs_its_hit_rate_and_resumes(tmp_path
     assert resumed_sel.hits == sel.hits and resumed_sel.probes == sel.probes
 
 
+@pytest.mark.parametrize("probes, steps_probed", [("every", {0}), ("random", set(range(10)))])
+def test_online_q_cb_probes_every_step_of_the_day_only_at_random(simplified, probes, steps_probed):
+    """The simplified floor's days have 10 steps: "every" 10th step is the first step of each day, again and again;
+    "random" probes (chance 1 / probe_every) reach every step of the day, at about the same rate."""
+    sc = simplified
+    cfg = default_train_config("simplified").with_cb(probe_every=10, probes=probes)
+    sel = _online_selector(sc, cfg)
+    sel.probe_every = cfg.cb.probe_every  # _online_selector probes every 3rd step; here the config's schedule
+    observation = training_observation(cfg.observation, sc.name)
+    sel.bind(observation, None)
+    floor, probed = sc.floor(), []
+    for day in range(40):
+        obs = floor.reset([3, day], day % len(sc.groups))
+        while not floor.done:
+            step = floor.step_index
+            res = sel.step(floor, observation.features(obs), reactive_action(obs, sc.config.floor))
+            if res.simulated_steps > 1:
+                probed.append(step)
+            obs = floor.observe()
+    assert set(probed) == steps_probed
+    assert sel.probes == len(probed) and 20 <= len(probed) <= 60  # one step in 10 of 400, either way
+
+
+def test_probe_schedule_is_checked():
+    with pytest.raises(ConfigError, match="probes must be one of every, random, got 'sometimes'"):
+        default_train_config("simplified").with_cb(probes="sometimes")
+
+
 def test_drmarl_with_online_q_cb_saves_the_refitted_predictor(tmp_path, simplified):
     cfg = default_train_config("simplified").with_overrides(episodes=3, learning_starts=10).with_cb(episodes=2)
     run = run_job(TrainJob("drmarl", simplified, cfg, 1, tmp_path / "d", group_selection="cb_online",

@@ -164,6 +164,13 @@ QCB_METHODS: tuple[tuple[str, str, dict, str], ...] = (
      {"chute_price": 0.1, "cb": {"feedback": "full"}}, "cb_full_feedback_price0.1"),
     ("DRMARL (Q_CB refitted online, full feedback), chute price 0.1", "cb_online",
      {"chute_price": 0.1, "cb": {"feedback": "full"}}, "cb_online_full_feedback_price0.1"),
+    # the probes of the rows above fall on every 10th step, which on these 10-step days is each day's first step
+    # only: the refit never saw the truth of a later step. Probed at random steps instead (cb.probes)
+    ("DRMARL (Q_CB refitted online, full feedback, probes at random steps), chute price 0.1", "cb_online",
+     {"chute_price": 0.1, "cb": {"feedback": "full", "probes": "random"}}, "cb_online_full_feedback_price0.1_random"),
+    ("DRMARL (Q_CB refitted online, full feedback, probes at random steps, one in 2), chute price 0.1", "cb_online",
+     {"chute_price": 0.1, "cb": {"feedback": "full", "probes": "random", "probe_every": 2}},
+     "cb_online_full_feedback_price0.1_random2"),
 )
 
 

@@ -11,6 +11,7 @@ from typing import Any, Literal
 from sim_node.config import ConfigError, from_mapping, load_yaml
 
 CB_FEEDBACK = ("bandit", "full")
+CB_PROBES = ("every", "random")
 # drmarl --group-selection: how each step's (or, for group_dro, each day's) group is chosen
 SELECTIONS = ("cb", "cb_online", "random", "exhaustive", "group_dro")
 
@@ -35,13 +36,19 @@ class CBConfig:
     # target on that (state, action) is observed (the simulator's batched step, as exhaustive DRMARL sees them) and
     # every output fitted, during Q_CB's own training only (docs/learning_ablation.md)
     feedback: str = "bandit"
-    # cb_online: every probe_every-th step of Algorithm 2 is advanced under every group to measure the hit rate on
+    # cb_online: one step in probe_every of Algorithm 2 is advanced under every group to measure the hit rate on
     # the policy's own states; with feedback: full those probes are also regressed on every group's target
     probe_every: int = 10
+    # which steps: "every" probe_every-th step (the first schedule; where a day's length is a multiple of
+    # probe_every it probes the same steps of every day: on the simplified floor's 10-step days only the first);
+    # "random": each step with chance 1 / probe_every, so every step of the day is probed alike
+    probes: str = "every"
 
     def __post_init__(self) -> None:
         if self.feedback not in CB_FEEDBACK:
             raise ConfigError(f"cb: feedback must be one of {', '.join(CB_FEEDBACK)}, got {self.feedback!r}")
+        if self.probes not in CB_PROBES:
+            raise ConfigError(f"cb: probes must be one of {', '.join(CB_PROBES)}, got {self.probes!r}")
         if self.probe_every < 1:
             raise ConfigError(f"cb: probe_every must be >= 1, got {self.probe_every}")
         if self.episodes < 1 or self.batch_size < 1 or self.buffer_size < self.batch_size:

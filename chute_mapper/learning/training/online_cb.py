@@ -7,7 +7,8 @@ learning during Algorithm 2 from the same bandit feedback (eq. 16): each step ru
 (the scaled team reward, plus gamma times the target network's value of the next state for ``worst_case:
 return``) is regressed, one gradient step per environment step. Every ``probe_every``-th step the step is run
 under every group at once (the batched step) to measure whether argmin Q_CB was the true worst group: the hit
-rate on the policy's own states, logged per round in curves.csv. Those probes cost 1 + G single-group steps.
+rate on the policy's own states, logged per round in curves.csv (``cb.probes: random``: each step with chance
+1 / ``probe_every`` instead, so that no step of the day is left out). Those probes cost 1 + G single-group steps.
 With ``cb.feedback: full`` each probe's targets for every group are also kept (a second buffer) and regressed on
 all outputs, one more gradient step per environment step once that buffer holds a batch: the probes then teach
 Q_CB the policy's own states as well as measure it, at no extra simulation.
@@ -56,7 +57,10 @@ class OnlineBanditGroups(BanditGroups):
         G = pred.shape[0]
         g = int(self.rng.integers(G)) if self.rng.random() < self.cfg.cb.eps_end else int(np.argmin(pred))
         value = self.value_fn if self.cfg.worst_case == "return" else None
-        probe = self.steps % self.probe_every == 0
+        if self.cfg.cb.probes == "random":
+            probe = bool(self.rng.random() < 1.0 / self.probe_every)
+        else:
+            probe = self.steps % self.probe_every == 0
         out, y = feedback_step(floor, actions, g, probe, self.reward_scale, self.cfg.gamma, value, self.observation)
         simulated = 1
         if probe:  # every group's target of this (state, action): the truth
