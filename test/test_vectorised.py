@@ -253,6 +253,44 @@ def test_probe_schedule_is_checked():
         default_train_config("simplified").with_cb(probes="sometimes")
 
 
+def test_the_selected_policy_keeps_the_online_q_cb_that_guided_it_and_a_resumed_run_too(tmp_path, simplified):
+    """Checkpoint selection keeps an early policy; the Q_CB returned with it is Q_CB as it was then (not the one
+    training ended with, which guided later policies), also after a stop and a resume in between."""
+    import copy
+
+    sc = simplified
+    cfg = default_train_config("simplified").with_overrides(episodes=8, learning_starts=20, eval_every=2,
+                                                            checkpoint_every=2, buffer_size=500, select="worst")
+    snapshots = []
+
+    def recording(sel):
+        original = sel.episode_done
+
+        def episode_done(group, rate):  # after each day, before its validation
+            original(group, rate)
+            snapshots.append(copy.deepcopy(sel.cb.state_dict()))
+
+        sel.episode_done = episode_done
+        return sel
+
+    sel = recording(_online_selector(sc, cfg))
+    whole = train_vdn(sc, cfg, sel, 7, eval_groups=[0, 4, 8], progress=False, run_dir=tmp_path / "whole")
+    picked = whole.selected_episode
+    assert picked < cfg.episodes  # this seed selects an early checkpoint, so the two states differ
+    for k, v in sel.cb.state_dict().items():
+        assert torch.equal(v, snapshots[picked - 1][k])
+    assert any(not torch.equal(v, snapshots[-1][k]) for k, v in sel.cb.state_dict().items())
+
+    with pytest.raises(Stop):
+        train_vdn(sc, cfg, stop_after(_online_selector(sc, cfg), picked + 2), 7, eval_groups=[0, 4, 8],
+                  progress=False, run_dir=tmp_path / "parts")
+    resumed_sel = _online_selector(sc, cfg)
+    resumed = train_vdn(sc, cfg, resumed_sel, 7, eval_groups=[0, 4, 8], progress=False, run_dir=tmp_path / "parts")
+    assert resumed.selected_episode == picked
+    for k, v in sel.cb.state_dict().items():
+        assert torch.equal(v, resumed_sel.cb.state_dict()[k])
+
+
 def test_drmarl_with_online_q_cb_saves_the_refitted_predictor(tmp_path, simplified):
     cfg = default_train_config("simplified").with_overrides(episodes=3, learning_starts=10).with_cb(episodes=2)
     run = run_job(TrainJob("drmarl", simplified, cfg, 1, tmp_path / "d", group_selection="cb_online",

@@ -62,6 +62,11 @@ class GroupSelector(abc.ABC):
     def episode_done(self, group: int, recirculation_rate: float) -> None:
         """The trainer tells the selector how a training day (drawn by ``episode_group``) went, in draw order."""
 
+    def companion(self) -> torch.nn.Module | None:
+        """A network the selector trains alongside the policy (online Q_CB): checkpoint selection keeps its state
+        with each kept policy, so the selected policy comes with the predictor that guided it then."""
+        return None
+
     # what a training checkpoint keeps of a selector that learns (online Q_CB); the others keep nothing
     def state_tensors(self) -> dict:
         return {}

@@ -244,7 +244,7 @@ def _parts(scenario: Scenario, cfg: TrainConfig, selector: GroupSelector, seed: 
         "buffer": transition_buffer(cfg.buffer_size, shape.n_agents, shape.n_features, seed=[seed, 3]),
         "demos": transition_buffer(max(1, cfg.warm_start_days * scenario.config.floor.n_steps), shape.n_agents,
                                    shape.n_features, seed=[seed, 4]),
-        "best": Checkpoints(scenario, cfg, floors[0], eval_groups, observation),
+        "best": Checkpoints(scenario, cfg, floors[0], eval_groups, observation, selector.companion()),
     }
 
 
@@ -278,11 +278,14 @@ def selection_score(summary: dict, select: str, break_ties: bool) -> tuple[float
 
 class Checkpoints:
     """Checkpoint selection on validation days: runs the greedy policy every ``cfg.eval_every`` episodes (and
-    after the last) and keeps the state with the best score under ``cfg.select``."""
+    after the last) and keeps the state with the best score under ``cfg.select``, and with it the state of the
+    selector's ``companion`` network at that moment (online Q_CB: the predictor that guided that policy)."""
 
     def __init__(self, scenario: Scenario, cfg: TrainConfig, floor: Floor, eval_groups: list[int] | None,
-                 observation: Observation):
+                 observation: Observation, companion: torch.nn.Module | None = None):
         self.scenario = scenario
+        self.companion = companion
+        self.companion_state: dict | None = None
         self.observation = observation
         self.cfg = cfg
         self.floor = floor
@@ -306,12 +309,17 @@ class Checkpoints:
         score = selection_score(s, self.cfg.select, self.cfg.break_ties)
         if self.cfg.select in ("mean", "worst") and score < self.best_score:
             self.best_score, self.best_state, self.best_episode = score, copy.deepcopy(net.state_dict()), ep + 1
+            if self.companion is not None:
+                self.companion_state = copy.deepcopy(self.companion.state_dict())
         net.train()
         return time.perf_counter() - eval_t
 
     def restore_best(self, net: SharedQNet) -> int:
-        """Load the best checkpoint into ``net`` (if one was kept); the episode of the state ``net`` now has."""
+        """Load the best checkpoint into ``net`` (if one was kept), and its companion's state into the companion;
+        the episode of the state ``net`` now has."""
         if self.best_state is None:
             return self.cfg.episodes
         net.load_state_dict(self.best_state)
+        if self.companion is not None and self.companion_state is not None:
+            self.companion.load_state_dict(self.companion_state)
         return self.best_episode

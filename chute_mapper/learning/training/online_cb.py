@@ -84,6 +84,9 @@ class OnlineBanditGroups(BanditGroups):
         if self.value_fn is None and self.cfg.worst_case == "return":
             self.value_fn = value_fn
 
+    def companion(self):
+        return self.cb
+
     def round_hit_rate(self) -> float | None:
         """The hit rate of the probes since the last call (a lockstep round), or None if there were none."""
         rate = self.round_hits / self.round_probes if self.round_probes else None

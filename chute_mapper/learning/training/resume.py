@@ -88,6 +88,8 @@ def _tensors(parts: dict[str, Any]) -> tuple[dict[str, torch.Tensor], dict]:
         t.update({f"{key}.{k}": v for k, v in buffer_tensors(parts[key]).items()})
     if best.best_state is not None:
         t.update({f"best.{k}": v for k, v in best.best_state.items()})
+    if best.companion_state is not None:
+        t.update({f"best_companion.{k}": v for k, v in best.companion_state.items()})
     # a selector that learns (online Q_CB) keeps its own state; the others have none
     t.update({f"selector.{k}": v for k, v in parts["selector"].state_tensors().items()})
     t["torch_rng"] = torch.get_rng_state()
@@ -167,6 +169,7 @@ def load_checkpoint(run_dir: Path, identity: dict, parts: dict[str, Any]) -> Run
     score = tuple(float(x) for x in b["score"]) if isinstance(b["score"], list) else (float(b["score"]), 0.0)
     best.best_score, best.best_episode, best.warm_row = score, b["episode"], b.get("warm_row", {})
     best.best_state = prefixed(t, "best.") if b["kept"] else None
+    best.companion_state = prefixed(t, "best_companion.") or None
     for k, g in _generators(parts).items():
         if k in meta["generators"]:  # "demos" is absent from checkpoints written before it existed
             g.bit_generator.state = meta["generators"][k]

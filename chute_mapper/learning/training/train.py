@@ -293,15 +293,17 @@ def train_drmarl(job: TrainJob) -> TrainRun:
 
 
 def _save_refit_cb(job: TrainJob, selector: OnlineBanditGroups, run: TrainRun) -> None:
-    """The Q_CB that online refitting ended with, as a cb model next to the policy (``q_cb_online/``), judged on
-    test days on the states of the policy it guided (its hit rate there is the lever's point)."""
+    """The refitted Q_CB as it was at the selected checkpoint (checkpoint selection keeps it with the policy), as a
+    cb model next to the policy (``q_cb_online/``), judged on test days on the states of the policy it guided then
+    (its hit rate there is the lever's point). The step, probe and hit counts are the whole training's."""
     scenario, cfg = job.scenario, job.cfg
     policy = load_model(run.path, scenario.config.floor, kind="vdn")
     ev = evaluate_cb(scenario, cfg, selector.cb.eval(), policy.net, days=max(1, job.summary_days), seed=TEST_SEED)
     manifest = _base_manifest(job, "cb", "cb-online")
     manifest.update({"net": selector.cb.shape.to_dict(), "n_groups": len(scenario.groups),
                      "worst_case": cfg.worst_case, "exploration_policy": str(run.path), "evaluation": ev.to_dict()})
-    manifest["training"].update({"steps": selector.steps, "probes": selector.probes,
+    manifest["training"].update({"selected_episode": run.manifest.training.extra.get("selected_episode"),
+                                 "steps": selector.steps, "probes": selector.probes,
                                  "probe_hit_rate": selector.hits / max(1, selector.probes)})
     save_model(Path(run.path) / "q_cb_online", selector.cb, manifest)
 
