@@ -92,3 +92,16 @@ def test_full_feedback_observes_every_groups_truth_and_the_day_goes_on_as_under_
         assert (after_full.features() == after_bandit.features()).all()
         steps += 1
     assert steps == simplified.config.floor.n_steps
+
+
+def test_the_reading_says_whether_the_best_q_cb_meets_the_goal_below_or_within_the_ceiling():
+    from chute_mapper.reports.cb_ceiling import _reading
+
+    def row(floor, method, ceiling, hit):
+        return {"floor": floor, "method": method, "states": "its own", "ceiling": ceiling, "cb_hit_rate": hit}
+
+    met, short, gap = _reading([row("simplified", "a", 1.0, 0.5), row("simplified", "b", 1.0, 0.9),
+                                row("large_scale", "a", 0.5, 0.1), row("other", "c", 0.9, 0.7)])
+    assert "reaches 90 % (b): the goal is met" in met
+    assert "below the issue's 80 %" in short and "reaches 10 %" in short
+    assert gap.startswith("- other") and "reaches 70 % (c): the gap is the predictor's" in gap

@@ -8,7 +8,8 @@ targets on one draw of the step's packages, which the predictor cannot see; ``cb
 what seeing the state allows. Each row is one trained policy with the Q_CB that guided it: the report's DRMARL
 (with Q_CB) (Q_CB fitted once on its MARL policy's states, Algorithm 1) on the MARL policy's states and on its
 own, the levers' simplified runs whose Q_CB was fitted once with full feedback (``cb.feedback: full``), on the
-same two, and the levers' runs whose Q_CB was refitted online on the policy's own states. The numbers go to
+same two, and the levers' runs whose Q_CB was refitted online on the policy's own states (the Q_CB kept with the
+selected checkpoint, or with 'last checkpoint' the one training ended with, beside the final policy). The numbers go to
 ``docs/cb_ceiling.json`` and a section of ``docs/learning_ablation.md`` (between the ``cb_ceiling`` markers).
 """
 
@@ -66,7 +67,16 @@ def cases(report: Path, levers: Path) -> list[Case]:
                          ("cb_online_full_feedback", "DRMARL, Q_CB refitted online with full feedback"),
                          ("cb_online_full_feedback_probe2",
                           "DRMARL, Q_CB refitted online with full feedback, probe every 2nd step"),
-                         ("cb_online", "DRMARL (joint TD), Q_CB refitted online")):
+                         ("cb_online", "DRMARL (joint TD), Q_CB refitted online"),
+                         ("cb_online_price0.1", "DRMARL (chute price 0.1), Q_CB refitted online"),
+                         ("cb_online_full_feedback_price0.1",
+                          "DRMARL (chute price 0.1), Q_CB refitted online with full feedback"),
+                         ("cb_online_full_feedback_price0.1_random2",
+                          "DRMARL (chute price 0.1), Q_CB refitted online with full feedback, probes at random "
+                          "steps, one in 2"),
+                         ("cb_online_full_feedback_price0.1_random2_final",
+                          "DRMARL (chute price 0.1), Q_CB refitted online with full feedback, probes at random "
+                          "steps, one in 2, last checkpoint")):
         for d in sorted((levers / "qcb_simplified").glob(f"seed*/{slug}")):
             out.append(Case("simplified", method, "its own", int(d.parent.name[4:]), d, d / "q_cb_online", d))
     for d in sorted((levers / "Q_CB_online").glob("seed*")):
@@ -127,8 +137,10 @@ def _reading(rows: list[dict]) -> list[str]:
         rs = [r for r in rows if r["floor"] == floor]
         ceil = [r["ceiling"] for r in rs]
         own = [r for r in rs if r["states"] == "its own"]
-        best_cb = max(np.mean([r["cb_hit_rate"] for r in own if r["method"] == m])
-                      for m in dict.fromkeys(r["method"] for r in own)) if own else float("nan")
+        means = {m: np.mean([r["cb_hit_rate"] for r in own if r["method"] == m])
+                 for m in dict.fromkeys(r["method"] for r in own)}
+        best = max(means, key=means.get) if means else None
+        best_cb = means[best] if best else float("nan")
         if max(ceil) < 0.8:
             out.append(f"- {floor}: the ceiling is {100 * min(ceil):.0f}–{100 * max(ceil):.0f} %, below the issue's "
                        "80 %: on this floor the realised worst group is decided by the step's draw of packages more "
@@ -136,9 +148,10 @@ def _reading(rows: list[dict]) -> list[str]:
                        "goal that can be met is a share of the ceiling, or the regret of the pick (Fig. 9 analog in "
                        f"results.md). The best Q_CB here reaches {100 * best_cb:.0f} % on its policy's own states.")
         else:
+            verdict = ("the goal is met" if best_cb >= 0.8 else "the gap is the predictor's")
             out.append(f"- {floor}: the ceiling is {100 * min(ceil):.0f}–{100 * max(ceil):.0f} %: the goal is "
                        f"within reach of a predictor of the state, and the best Q_CB on its policy's own states "
-                       f"reaches {100 * best_cb:.0f} %: the gap is the predictor's.")
+                       f"reaches {100 * best_cb:.0f} % ({best}): {verdict}.")
     return out
 
 

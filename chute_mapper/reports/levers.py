@@ -171,6 +171,14 @@ QCB_METHODS: tuple[tuple[str, str, dict, str], ...] = (
     ("DRMARL (Q_CB refitted online, full feedback, probes at random steps, one in 2), chute price 0.1", "cb_online",
      {"chute_price": 0.1, "cb": {"feedback": "full", "probes": "random", "probe_every": 2}},
      "cb_online_full_feedback_price0.1_random2"),
+    # the policy training ends with and the Q_CB that guided it then (the rows above keep an early checkpoint, with
+    # the Q_CB of that moment)
+    ("DRMARL (Q_CB refitted online, full feedback), chute price 0.1, last checkpoint", "cb_online",
+     {"chute_price": 0.1, "select": "final", "cb": {"feedback": "full"}}, "cb_online_full_feedback_price0.1_final"),
+    ("DRMARL (Q_CB refitted online, full feedback, probes at random steps, one in 2), chute price 0.1, "
+     "last checkpoint", "cb_online",
+     {"chute_price": 0.1, "select": "final", "cb": {"feedback": "full", "probes": "random", "probe_every": 2}},
+     "cb_online_full_feedback_price0.1_random2_final"),
 )
 
 
@@ -286,7 +294,8 @@ def qcb_markdown(q: dict) -> list[str]:
          f"the earlier default (the joint target, double DQN); {len(next(iter(q['methods'].values()))['seeds'])} "
          f"training seeds; tested on {q['days_per_group']} day(s) per group of seed {q['test_seed']}. The hit rate "
          "is the share of test-day steps on which argmin Q_CB is the true worst group, on the states of the policy "
-         "Q_CB guided (for the online refit: the Q_CB it ended with). A Q_CB row is compared with exhaustive "
+         "Q_CB guided (for the online refit: the Q_CB of the selected checkpoint's moment, kept with it; with 'last "
+         "checkpoint', the Q_CB and the policy training ended with). A Q_CB row is compared with exhaustive "
          "selection under the same settings, an exhaustive row with the default exhaustive one."
          + (f" The static plan made for the day's own group (an oracle: it knows the group) reaches a worst group of "
             f"{100 * oracle['worst']:.2f} % (mean {100 * oracle['mean']:.2f} %) on these days." if oracle else "")

@@ -233,8 +233,9 @@ def _cb_and_time(data: SimplifiedResults, W: dict[str, np.ndarray]) -> list[str]
             f"{100 * hit_own:.0f}% on the DRMARL policy's own (a random pick: {random_pick:.0f}%). "
             + ("It is trained only on the first kind, and the policy it guides leads the floor to states where it is "
                "less reliable; " if hit_own < hit - 0.05 else "") + gap
-            + f" Refitted online on the policy's own trajectories (`cb_online`), Q_CB names it at "
-            f"{np.mean(hit_online):.0f}% of that policy's steps ({', '.join(f'{h:.0f}' for h in hit_online)} by seed).",
+            + f" Refitted online on the policy's own trajectories (`cb_online`), Q_CB (as it was at the selected "
+            f"checkpoint, kept with it) names it at {np.mean(hit_online):.0f}% of that policy's steps "
+            f"({', '.join(f'{h:.0f}' for h in hit_online)} by seed).",
             f"- Training time: DRMARL with Q_CB costs {own:.1f} s for its own DRMARL phase plus {pre:.1f} s for its "
             "prerequisites (the MARL exploration policy and Q_CB); exhaustive DRMARL costs "
             f"{np.mean(data.walls['DRMARL (exhaustive)']):.1f} s. "
