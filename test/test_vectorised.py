@@ -185,13 +185,13 @@ def test_warm_start_settings_are_checked():
         default_train_config("simplified").with_overrides(n_envs=0)
 
 
-def _online_selector(sc, cfg, seed=4):
+def _online_selector(sc, cfg, seed=4, probe_every=3):
     from chute_mapper.learning.qnet import BanditNet
     from chute_mapper.learning.training.online_cb import OnlineBanditGroups
 
     torch.manual_seed(seed)
     cb = BanditNet(net_shape(sc, cfg, tuple(cfg.cb.hidden)), len(sc.groups))
-    return OnlineBanditGroups(cb, cfg.with_cb(probe_every=3), reward_scale(sc), seed=[seed, 6])
+    return OnlineBanditGroups(cb, cfg.with_cb(probe_every=probe_every), reward_scale(sc), seed=[seed, 6])
 
 
 @pytest.mark.parametrize("feedback", ["bandit", "full"])
@@ -230,9 +230,8 @@ def test_online_q_cb_probes_every_step_of_the_day_only_at_random(simplified, pro
     """The simplified floor's days have 10 steps: "every" 10th step is the first step of each day, again and again;
     "random" probes (chance 1 / probe_every) reach every step of the day, at about the same rate."""
     sc = simplified
-    cfg = default_train_config("simplified").with_cb(probe_every=10, probes=probes)
-    sel = _online_selector(sc, cfg)
-    sel.probe_every = cfg.cb.probe_every  # _online_selector probes every 3rd step; here the config's schedule
+    cfg = default_train_config("simplified").with_cb(probes=probes)
+    sel = _online_selector(sc, cfg, probe_every=10)
     observation = training_observation(cfg.observation, sc.name)
     sel.bind(observation, None)
     floor, probed = sc.floor(), []
