@@ -46,7 +46,6 @@ class OnlineBanditGroups(BanditGroups):
         self.buffer = context_buffer(cfg.cb.buffer_size, cb.shape, self.rng)
         self.full_buffer = (context_buffer(cfg.cb.buffer_size, cb.shape, self.rng, cb.n_groups)
                             if cfg.cb.feedback == "full" else None)
-        self.probe_every = cfg.cb.probe_every
         self.value_fn: Callable | None = None  # the trainer binds its target network's V(s') (worst_case: return)
         self.observation = None  # the trainer sets the network's observation set
         self.steps = self.hits = self.probes = 0
@@ -57,10 +56,8 @@ class OnlineBanditGroups(BanditGroups):
         G = pred.shape[0]
         g = int(self.rng.integers(G)) if self.rng.random() < self.cfg.cb.eps_end else int(np.argmin(pred))
         value = self.value_fn if self.cfg.worst_case == "return" else None
-        if self.cfg.cb.probes == "random":
-            probe = bool(self.rng.random() < 1.0 / self.probe_every)
-        else:
-            probe = self.steps % self.probe_every == 0
+        every = self.cfg.cb.probe_every
+        probe = bool(self.rng.random() < 1.0 / every) if self.cfg.cb.probes == "random" else self.steps % every == 0
         out, y = feedback_step(floor, actions, g, probe, self.reward_scale, self.cfg.gamma, value, self.observation)
         simulated = 1
         if probe:  # every group's target of this (state, action): the truth
